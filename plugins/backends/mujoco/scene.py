@@ -235,15 +235,23 @@ class SceneBodies:
         return body
 
     def release(self, grasp) -> None:
-        """The body gets a free joint back where it is now, at rest."""
+        """The body gets a free joint back where it is now, moving as it moved with the
+        link (the world is recompiled with the state kept; costs ~3 ms)."""
         sb = self._record(grasp)
         if sb.parent is None:
             raise ConfigError(f"mujoco: body {grasp} is not held (attach_to_ee gives the handle)")
         pose = tuple(self.body_pose(grasp))
+        vel = np.zeros(6)  # (angular, linear) at the body's origin, world axes
+        mujoco.mj_objectVelocity(self.m, self.d, mujoco.mjtObj.mjOBJ_BODY, sb.bodies[0], vel, 0)
         self._spec.delete(self._spec.body(sb.name))
         sb.parent, sb.pose, sb.ignore_robot = None, pose, True
         self._spec_body(sb)
         self._ensure_built()
+        # a free joint's velocity: linear in world axes, angular in the body's axes
+        v = self.m.jnt_dofadr[self.m.body_jntadr[sb.bodies[0]]]
+        self.d.qvel[v:v + 3] = vel[3:]
+        self.d.qvel[v + 3:v + 6] = self.d.xmat[sb.bodies[0]].reshape(3, 3).T @ vel[:3]
+        mujoco.mj_forward(self.m, self.d)
 
     def ignore_robot_collisions(self, body) -> None:
         sb = self._record(body)
