@@ -1,11 +1,14 @@
 """Screw task: conformance and determinism, and that the thread model decides the
 outcome: the thread start drops in one revolution later on the second turn, the screw
-advances a pitch per turn only when engaged, and the drop shakes the wrench."""
+advances a pitch per turn only when engaged, and the drop shakes the wrench. The trial
+tests run on every backend the task supports (``ScrewTask.backends``); the others must
+refuse it."""
 import math
 
 import numpy as np
 import pytest
 
+from framework import registry
 from framework.errors import ConfigError, UnsupportedError
 from framework.testing_sim import check_task
 from plugins.backends.pybullet import PyBulletBackend
@@ -16,6 +19,7 @@ from plugins.tasks.screw import ScrewTask
 FAST = dict(regrasp_time=1.5, hold_time=0.1, settle_time=0.1, insert_time=0.5, tighten_speed=2.5,
             max_search_turns=1.25)
 OUTCOMES = ("success_first_turn", "success_second_turn", "no_thread", "no_screw")
+ENGINES = ("pybullet", "drake", "mujoco")
 
 
 @pytest.fixture(scope="module")
@@ -23,9 +27,10 @@ def task():
     return ScrewTask(**FAST)
 
 
-@pytest.fixture(scope="module")
-def trials(task):
-    return check_task(task, Franka(), PyBulletBackend(), seed=0, outcomes=OUTCOMES)
+@pytest.fixture(scope="module", params=ScrewTask.backends)
+def trials(task, request):
+    backend = registry.get("backend", request.param)()
+    return check_task(task, Franka(), backend, seed=0, outcomes=OUTCOMES)
 
 
 def _extra_turns(task, tr):
@@ -93,11 +98,44 @@ def test_invalid_params_refused():
         ScrewTask().run(Franka(), PyBulletBackend(), "success", 0)
 
 
-def test_drake_refused():
-    from plugins.backends.drake import DrakeBackend
-
+@pytest.mark.parametrize("name", [e for e in ENGINES if e not in ScrewTask.backends])
+def test_unsupported_backends_refused(name):
     with pytest.raises(UnsupportedError, match="backend"):
-        ScrewTask().run(Franka(), DrakeBackend(), "success_first_turn", 0)
+        ScrewTask().run(Franka(), registry.get("backend", name)(), "success_first_turn", 0)
+
+
+def test_mujoco_release_keeps_the_motion():
+    """The regrasp's release on MuJoCo (the held body gets its free joint back in a
+    recompiled world) keeps the arm's state and the released body's pose and velocity
+    (before: the body restarted at rest)."""
+    from framework.scene import Cylinder
+
+    robot = Franka()
+    with registry.get("backend", "mujoco")().create(robot) as sim:
+        sim.reset(np.asarray(robot.home, float))
+        p = sim.pose()
+        body = sim.add_body([Cylinder(0.0035, 0.01)], tuple(p[:3] - [0.0, 0.0, 0.03]) + (0.0, 0.0, 0.0, 1.0),
+                            mass=0.0065)
+        grip = sim.attach_to_ee(body)
+        tau = np.zeros(robot.dof)
+        tau[0] = 3.0
+        for _ in range(99):
+            sim.step(tau)
+        before = sim.body_pose(body)[:3]
+        sim.step(tau)
+        held = sim.body_pose(body)[:3]
+        v_held = (held - before) / sim.timestep
+        assert np.linalg.norm(v_held) > 0.1, v_held  # it moves with the hand
+        q, dq = sim.state()
+        sim.release(grip)
+        q2, dq2 = sim.state()
+        np.testing.assert_array_equal(q2, q)
+        np.testing.assert_array_equal(dq2, dq)
+        np.testing.assert_allclose(sim.body_pose(body)[:3], held, atol=1e-12)
+        sim.step(tau)
+        v_free = (sim.body_pose(body)[:3] - held) / sim.timestep
+        # the same velocity, less what one step of gravity and the hand's pull changed
+        assert np.linalg.norm(v_free - v_held) < 0.2 * np.linalg.norm(v_held), (v_held, v_free)
 
 
 def test_config_keys_match_constructor():

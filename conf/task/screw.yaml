@@ -7,6 +7,7 @@ head_diameter: 0.011  # m, diameter of the head (estimate between ISO 4762 M6 an
 head_height: 0.004  # m, height of the head (estimate)
 thread_depth: 0.0005  # m, radial depth of the thread (major minus core radius of the screw; ISO thread: about 0.41 mm at 0.75 mm pitch)
 clearance: 0.0001  # m, radial clearance of the shank in the bore and of the core at the hole's thread crest
+countersink: 0.0005  # m, radial width of the 90 degree countersink at the bore's entry (estimate); 0 = none
 ridge_thickness: 0.0003  # m, axial thickness of the hole's thread ridge
 tooth_thickness: 0.00039  # m, axial thickness of the screw's thread tooth (axial play = pitch - ridge - tooth)
 tooth_width: 0.001  # m, tangential width of the screw's thread tooth
@@ -15,7 +16,7 @@ grasp_offset: 0.012  # m, from the TCP down to the head's centre (the head sits 
 n_segments: 36  # 1, box facets per revolution of the hole's thread ridge
 hole_position: null  # m, believed hole centre on the surface in the base frame (skill frame origin); null: the robot's work_point
 hole_offset_std: 3.0e-05  # m, std of the true hole's x-y offset from the believed one
-hole_offset_max: 8.0e-05  # m, largest true hole offset (kept below the 0.1 mm clearance: there is no chamfer)
+hole_offset_max: 8.0e-05  # m, largest true hole offset (kept below the 0.1 mm clearance)
 friction: 0.3  # 1, friction coefficient of hole and seat (the screw carries 1.0), lightly oiled stainless (estimate)
 friction_spread: 0.05  # 1, half-width of the uniform friction variation
 seat_stiffness: 5000000.0  # N/m, contact stiffness of the seat under the head (a soft joint, e.g. an elastic washer; estimate)

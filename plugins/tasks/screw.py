@@ -57,10 +57,11 @@ Signals (1 kHz, t from the start of ``insert``; B = robot base = world, S = skil
 
 Physics model (pybullet)
     Nothing but contact couples screw and hole (plugins/tasks/thread.py): the hole is a
-    static compound of boxes, a plain bore (``clearance`` over the shank) and below it a
-    single helical ridge, ``n_segments`` facets per revolution tilted by the helix angle;
-    the screw is a compound of a head, a shank of the nominal diameter, a thinner core
-    and one thread tooth at the tip. Pushed and turned counter-clockwise, the tooth
+    static compound of boxes, a plain bore (``clearance`` over the shank) entered through
+    a 90 degree countersink ``countersink`` wide, and below it a single helical ridge,
+    ``n_segments`` facets per revolution tilted by the helix angle; the screw is a
+    compound of a head, a shank of the nominal diameter, a thinner core and one thread
+    tooth at the tip. Pushed and turned counter-clockwise, the tooth
     climbs the ridge's flank and falls off its start edge by one pitch: the arm falls
     freely for about 15 ms and is stopped by the thread, and that impact and the
     impedance's recoil are the engagement vibration in the joint torques and the
@@ -73,9 +74,26 @@ Physics model (pybullet)
     finger opening itself is not simulated. The scene needs ``solver_iterations`` (80)
     of pybullet's solver: with 20 the light screw between the grasp constraint and the
     bore contacts yields 0.2-0.3 mm sideways under a few N and the tooth slips off the
-    0.35 mm flank, with 40 the detection sees false drops (both measured). Friction: the screw carries 1.0, the hole and the seat the sampled
-    coefficient (pybullet multiplies them). Drake is not supported: its welds are fixed
-    when the plant is built, so the regrasp is impossible there (see thread.py).
+    0.35 mm flank, with 40 the detection sees false drops (both measured). Friction:
+    the screw carries 1.0, the hole and the seat the sampled coefficient (pybullet
+    multiplies them). The countersink: in the insert the hand runs
+    up to 0.23 mm off the hole axis (the impedance's lag, the same on every engine),
+    more than the 0.1 mm clearance; without it the shank's edge landed on the flat wall
+    top and stuck there on MuJoCo (pybullet's contact let it slide in). Drake is not
+    supported: its welds are fixed when the plant is built, so the regrasp is impossible
+    there (see thread.py).
+
+MuJoCo (not enabled; measured with tests/test_screw_task.py's short config)
+    With the backend's default contacts (time constant 20 ms) the released screw, which
+    falls about 1 mm after each regrasp, passes through the 0.3 mm ridge. With 5 ms at
+    2 kHz physics (and ``native_ccd: false``) every outcome engages as on pybullet
+    (engagement times within 0.02 s on the first turn, 0.16 s on the second; final tip
+    depth within 0.04 mm), but the contacts between the screw's cylinders and the
+    hole's boxes chatter: single physics steps carry normal forces up to 2e4-1.6e5 N
+    (pybullet at most 74 N), which the estimated M_z shows as spikes to -2 to -12 N m
+    (pybullet -0.04 to -0.31 N m), and the seat, whose ``contact_stiffness`` MuJoCo
+    reads as a mass-normalised reference acceleration, clamps the seated head with kN
+    where pybullet's stays short of the seat.
 
 Source
     TPEM paper's screwing experiment (Franka Emika, stainless screw, counter-clockwise
@@ -173,6 +191,7 @@ class _ScrewSkill(Skill):
         self.psi, self.z, self.dpsi, self.depth = task.wrist_cw, -task.start_gap, 0.0, -task.start_gap
         self.psi_meas, self.now, self.engaged = task.wrist_cw, 0.0, False
         self.marks = {}
+        self.i_turn = None
         self.gen, self.seg, self.z_cmd, self.pose = self.program(), None, None, None
         self.armed, self.d_min, self.f_base = False, np.inf, 0.0
         self.engage_t = self.turned_at_engage = self.screw_angle = None
@@ -242,6 +261,8 @@ class _ScrewSkill(Skill):
             self.grip = self.sim.attach_to_ee(self.screw)
         if seg.name == "search":
             self.armed, self.d_min = False, np.inf
+        elif seg.name == "tighten":
+            self.i_turn = len(self.tip_depth)  # recorded step at which the tightening turn begins
 
     def _segment_setpoint(self, t):
         """(psi rad, z m, their rates) of the current segment at t (s)."""
@@ -322,7 +343,9 @@ class ScrewTask(Task):
     #: trials differ from version 0 by rounding: final tip depth by about 3 micrometres)
     #: 2: the compiled controller and pybullet's F/T and tactile reads (rounding), Drake's
     #: F/T reading of the step just taken
-    version: ClassVar[int] = 2
+    #: 3: the bore is entered through a countersink (``countersink``); meta ``final_advance``
+    #: counts from just before the tightening turn (after the regrasps)
+    version: ClassVar[int] = 3
     outcomes: ClassVar[tuple[str, ...]] = ("success_first_turn", "success_second_turn", "no_thread", "no_screw")
     #: the wrist range, regrasp and speeds are the Panda's (joint 7 turns the screw)
     robots: ClassVar[tuple[str, ...]] = ("franka",)
@@ -340,6 +363,7 @@ class ScrewTask(Task):
         "head_height": positive,
         "thread_depth": positive,
         "clearance": positive,
+        "countersink": non_negative,
         "ridge_thickness": positive,
         "tooth_thickness": positive,
         "tooth_width": positive,
@@ -373,7 +397,8 @@ class ScrewTask(Task):
 
     def __init__(self, diameter: float = 0.007, pitch: float = 0.00075, length: float = 0.012,
                  thread_length: float = 0.0026, head_diameter: float = 0.011, head_height: float = 0.004,
-                 thread_depth: float = 0.0005, clearance: float = 1e-4, ridge_thickness: float = 3e-4,
+                 thread_depth: float = 0.0005, clearance: float = 1e-4, countersink: float = 5e-4,
+                 ridge_thickness: float = 3e-4,
                  tooth_thickness: float = 3.9e-4, tooth_width: float = 0.001, engaged_turns: float = 0.6,
                  grasp_offset: float = 0.012, n_segments: int = 36, hole_position: tuple | None = None,
                  hole_offset_std: float = 3e-5, hole_offset_max: float = 8e-5, friction: float = 0.3,
@@ -501,13 +526,14 @@ class ScrewTask(Task):
         coil_turns = 1 + self.engaged_turns + (self.tighten_overshoot + 2 * tooth_half + 0.6) / (2 * math.pi)
         depth = z_start + p * (coil_turns + 1) + 1e-3
         hole = thread.hole_shapes(pitch=p, z_start=z_start, turns=coil_turns, r_ridge=r_ridge, r_wall=r_wall,
-                                  ridge_thickness=self.ridge_thickness, depth=depth, n_seg=self.n_segments,
+                                  ridge_thickness=self.ridge_thickness, depth=depth, countersink=self.countersink,
+                                  n_seg=self.n_segments,
                                   r_contact=0.5 * (r_core + r_tooth))
         # static bodies of at most 16 shapes: the pybullet backend splits larger ones into
         # links, whose shapes land in the wrong place when the body pose is rotated
         for i in range(0, len(hole), 16):
             sim.add_body(hole[i:i + 16], body_pose, friction=mu, rgba=(0.6, 0.6, 0.65, 1))
-        sim.add_body(thread.seat_shapes(r_hole=r_wall), body_pose, friction=mu,
+        sim.add_body(thread.seat_shapes(r_hole=r_wall + self.countersink), body_pose, friction=mu,
                      contact_stiffness=self.seat_stiffness, contact_damping=self.seat_damping, rgba=(0.4, 0.4, 0.5, 1))
         screw = None
         grip = None
@@ -532,7 +558,7 @@ class ScrewTask(Task):
             final_depth = float((sim.body_pose(screw)[:3] - hole_true) @ R_BS[:, 2]) + self.head_height / 2 + self.length
         t_rec, signals = trial_signals(rec, robot, model, np.random.default_rng(noise_seed), S)
         meta = skill_meta(self, robot, backend_name, outcome, seed, skill.phases, model, S)
-        meta.update(self._outcome_meta(skill, rec.dt, final_depth, off, mu, push, times, alpha, beta))
+        meta.update(self._outcome_meta(skill, final_depth, off, mu, push, times, alpha, beta))
         # onsets: nominal times of the drop (no_thread) and of contact (no_screw)
         onset = None
         if outcome == "no_thread":
@@ -542,14 +568,14 @@ class ScrewTask(Task):
         return Trial(t=t_rec, signals=signals, label=outcome,
                      onset=None if outcome.startswith("success") else float(onset), meta=meta)
 
-    def _outcome_meta(self, skill, dt, final_depth, off, mu, push, times, alpha, beta) -> dict:
+    def _outcome_meta(self, skill, final_depth, off, mu, push, times, alpha, beta) -> dict:
         """The trial's own meta keys: the sampled variations and what the screw did."""
         advance = None
         if skill.screw is not None:
             tip_depth = np.array(skill.tip_depth)
-            i_t = int(round(skill.marks["tighten"] / dt))
-            # depth once the drop (if any) has settled, before the tightening turn
-            before = float(np.median(tip_depth[i_t + 80:i_t + 150]))
+            # depth under the push just before the tightening turn (the drop, if any, and
+            # the regrasps are over)
+            before = float(np.median(tip_depth[skill.i_turn - 50:skill.i_turn]))
             advance = float(np.median(tip_depth[-100:]) - before)
         z_start = self.thread_start_depth()
         return {

@@ -36,20 +36,28 @@ def _quat_zx(yaw: float, tilt: float) -> tuple[float, float, float, float]:
     return (cz * sx, sz * sx, sz * cx, cz * cx)
 
 
+def _quat_zy(yaw: float, tilt: float) -> tuple[float, float, float, float]:
+    """Quaternion (x, y, z, w) of R_z(yaw) R_y(tilt)."""
+    cz, sz = math.cos(yaw / 2), math.sin(yaw / 2)
+    cy, sy = math.cos(tilt / 2), math.sin(tilt / 2)
+    return (-sz * sy, cz * sy, sz * cy, cz * cy)
+
+
 def helix_angle(pitch: float, radius: float) -> float:
     """Lead angle (rad) of a helix of ``pitch`` (m/rev) at ``radius`` (m)."""
     return math.atan2(pitch, 2 * math.pi * radius)
 
 
 def hole_shapes(*, pitch: float, z_start: float, turns: float, r_ridge: float, r_wall: float,
-                ridge_thickness: float, depth: float, n_seg: int = 36, n_wall: int = 12,
-                start_angle: float = 0.0, r_contact: float | None = None) -> list[Box]:
+                ridge_thickness: float, depth: float, countersink: float = 0.0, n_seg: int = 36,
+                n_wall: int = 12, start_angle: float = 0.0, r_contact: float | None = None) -> list[Box]:
     """Boxes (S coordinates) of a threaded hole: a plain bore of radius ``r_wall`` from
-    just below the surface to ``depth``, and a helical ridge from the bore wall in to
-    ``r_ridge`` whose upper flank starts at depth ``z_start`` at angle ``start_angle`` and
-    winds ``turns`` revolutions down. ``r_contact`` is the radius whose helix angle the
-    facets take (where the tooth touches). The first facet is half as thick from below:
-    the lead-in of a real thread start."""
+    just below the surface to ``depth``, entered through a 90 degree countersink that
+    widens the bore by ``countersink`` (m, radially; 0: none), and a helical ridge from
+    the bore wall in to ``r_ridge`` whose upper flank starts at depth ``z_start`` at
+    angle ``start_angle`` and winds ``turns`` revolutions down. ``r_contact`` is the
+    radius whose helix angle the facets take (where the tooth touches). The first facet
+    is half as thick from below: the lead-in of a real thread start."""
     r_out = r_wall + 0.3e-3  # the ridge roots inside the wall: no gap at its base
     lam = helix_angle(pitch, r_contact or 0.5 * (r_ridge + r_wall))
     dphi = 2 * math.pi / n_seg
@@ -64,17 +72,37 @@ def hole_shapes(*, pitch: float, z_start: float, turns: float, r_ridge: float, r
         r_m = r_ridge + half_rad
         shapes.append(Box((half_rad, half_tan, t / 2),
                           (r_m * math.cos(yaw), r_m * math.sin(yaw), top + t / 2) + _quat_zx(yaw, lam)))
-    # bore wall: its top stays 0.3 mm below the surface, so only the (compliant) seat
-    # carries the head, up to a clamp force of seat stiffness * 0.3 mm
-    top_wall, wall = 3e-4, 2e-3
+    # bore wall: its top (the countersink's upper edge) stays 0.3 mm below the surface,
+    # so only the (compliant) seat carries the head, up to a clamp force of seat
+    # stiffness * 0.3 mm
+    top_cs, wall = 3e-4, 2e-3
+    top_wall = top_cs + countersink
     hz = 0.5 * (depth - top_wall)
     w = 1.1 * (r_wall + wall) * math.tan(math.pi / n_wall)
     for k in range(n_wall):
         a = 2 * math.pi * k / n_wall
         r_c = r_wall + wall / 2
         shapes.append(Box((wall / 2, w, hz), (r_c * math.cos(a), r_c * math.sin(a), top_wall + hz) + _quat_zx(a, 0.0)))
+    if countersink > 0:
+        shapes += _countersink(r_wall, countersink, top_cs, wall, n_wall)
     shapes.append(Box((r_wall + wall, r_wall + wall, 1e-3), (0.0, 0.0, depth + 1e-3, 0.0, 0.0, 0.0, 1.0)))
     return shapes
+
+
+def _countersink(r_wall: float, width: float, top: float, thickness: float, n: int) -> list[Box]:
+    """A 90 degree cone of ``n`` plates (S coordinates) from radius ``r_wall + width`` at
+    depth ``top`` down to ``r_wall`` at depth ``top + width``: its inclined faces push a
+    screw arriving off-centre towards the axis, instead of the flat wall top catching it."""
+    half_slant = 0.5 * width * math.sqrt(2.0)
+    w = 1.05 * (r_wall + width + thickness) * math.tan(math.pi / n)  # overlap: no slits between plates
+    s = 0.5 * thickness / math.sqrt(2.0)  # the plate's centre lies behind its face
+    r_m, z_m = r_wall + 0.5 * width + s, top + 0.5 * width + s
+    out = []
+    for k in range(n):
+        a = 2 * math.pi * k / n
+        out.append(Box((thickness / 2, w, half_slant),
+                       (r_m * math.cos(a), r_m * math.sin(a), z_m) + _quat_zy(a, -math.pi / 4)))
+    return out
 
 
 def seat_shapes(*, r_hole: float, size: float = 9e-3, thickness: float = 1e-3) -> list[Box]:
