@@ -83,17 +83,23 @@ Physics model (pybullet)
     supported: its welds are fixed when the plant is built, so the regrasp is impossible
     there (see thread.py).
 
-MuJoCo (not enabled; measured with tests/test_screw_task.py's short config)
-    With the backend's default contacts (time constant 20 ms) the released screw, which
-    falls about 1 mm after each regrasp, passes through the 0.3 mm ridge. With 5 ms at
-    2 kHz physics (and ``native_ccd: false``) every outcome engages as on pybullet
-    (engagement times within 0.02 s on the first turn, 0.16 s on the second; final tip
-    depth within 0.04 mm), but the contacts between the screw's cylinders and the
-    hole's boxes chatter: single physics steps carry normal forces up to 2e4-1.6e5 N
-    (pybullet at most 74 N), which the estimated M_z shows as spikes to -2 to -12 N m
-    (pybullet -0.04 to -0.31 N m), and the seat, whose ``contact_stiffness`` MuJoCo
-    reads as a mass-normalised reference acceleration, clamps the seated head with kN
-    where pybullet's stays short of the seat.
+MuJoCo (not enabled; measured with tests/test_screw_task.py's short config, seeds 0-2)
+    With the backend's default contacts (time constant 20 ms, 1 kHz) the released
+    screw, which falls about 1 mm after a regrasp, passes through the 0.3 mm ridge and
+    is lost. With ``contact_timeconst: 0.005``, ``physics_rate: 2000`` and
+    ``native_ccd: false`` every outcome engages as on pybullet and the trial tests of
+    tests/test_screw_task.py pass: engagement within 0.02 s of pybullet's on the first turn, 0.16 s on the second,
+    final tip depth 11.97-12.00 mm (pybullet 11.96-11.98), the damaged ring never
+    reports a drop (on pybullet its rocking does), the median estimated M_z over the
+    tightening agrees (-0.01 to -0.02 N m). What differs: the screw's contacts with the
+    hole's boxes carry single-step normal forces of 3e3-1.6e5 N (pybullet at most 74 N):
+    MuJoCo's convex collision gives some pairs of the rigidly held screw and the thin
+    boxes wrong normals or depths (inverted, or radial where the overlap is axial), and
+    opposite contacts then squeeze the screw; the spikes stay with the screw's
+    cylinders made of boxes and with multiccd off. So the estimated M_z has spikes to
+    -0.3 to -11.6 N m (pybullet -0.04 to -0.31), and the seat, whose ``contact_stiffness`` MuJoCo reads as a mass-normalised reference
+    acceleration, clamps the seated head with kN. The solver converges in at most 10
+    Newton iterations (``solver_iterations`` is moot there); at most 60 contacts.
 
 Source
     TPEM paper's screwing experiment (Franka Emika, stainless screw, counter-clockwise
