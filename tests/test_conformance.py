@@ -129,9 +129,9 @@ def test_task_template(check):
 @pytest.mark.parametrize("backend", [b for b in registry.available("backend") if b in PressTask.backends])
 def test_task_template_on_robot_template(backend):
     """The template task on the template robot on every registered backend it declares
-    (not yet mujoco: a body's contact_stiffness there is MuJoCo's acceleration-level
-    spring, not N/m, so the soft surface is no softer): the robot's
-    checks (the Sim contract with it), the task's, and the outcomes as the task's
+    (measured, Franka, seeds 0/1: the soft pad sinks 0.59/0.56 mm on pybullet, 0.59/0.55 on
+    MuJoCo, 1.84/1.74 on Drake, whose point contact has one point where the others have
+    four, each with the pad's stiffness): the robot's checks (the Sim contract with it), the task's, and the outcomes as the task's
     docstring states them (read from the robot's estimated wrench and the task's meta)."""
     engine = _plugin("backend", backend)
     check_robot(Arm6(), engine)

@@ -216,3 +216,48 @@ def test_mjcf_writer_is_exact_for_fields_the_robots_leave_at_default():
     assert model.nsite == 1 and model.jnt_limited[1] == 0 and model.geom_condim[0] == 4  # the edits took
     b = _model_arrays(model)
     assert [k for k in a if not np.array_equal(a[k], b[k], equal_nan=True)] == []
+
+
+@pytest.mark.parametrize("cone", ["pyramidal", "elliptic"])
+def test_contact_stiffness_is_in_newtons_per_metre(cone):
+    """A body's contact_stiffness (N/m) and contact_damping (N s/m) as the Sim contract
+    states them, per contact point, whatever the mass on it: boxes of 0.05 and 5 kg rest on
+    a 5000 N/m pad (4 contact points each) m g / (4 K) deep; moving down at 1 cm/s adds
+    4 C v to the force. (MuJoCo's direct solref alone would be mass-normalised: the 5 kg
+    box would sink 100 times deeper than the 0.05 kg one.)"""
+    import mujoco
+
+    K, C, g = 5000.0, 20.0, 9.81
+    for mass in (0.05, 5.0):
+        sim = MuJoCoBackend(cone=cone).create(Franka())
+        pad = sim.add_box((0.1, 0.1, 0.02), (2.0, 0, -0.02, 0, 0, 0, 1), contact_stiffness=K, contact_damping=C)
+        box = sim.add_box((0.02, 0.02, 0.02), (2.0, 0, 0.02, 0, 0, 0, 1), mass=mass)
+        for _ in range(1000):
+            sim.step(np.zeros(7))
+        n = len(sim._contacts(sim._bodies_of(box), sim._bodies_of(pad)))
+        depth = 0.02 - sim.body_pose(box)[2]
+        assert n == 4
+        assert depth == pytest.approx(mass * g / (n * K), rel=0.01), (mass, depth)
+        f0 = sim.contact_force(box, pad)
+        sim.d.qvel[sim.m.jnt_dofadr[sim.m.joint(f"{sim._bodies[box].name}_free").id] + 2] = -0.01
+        mujoco.mj_forward(sim.m, sim.d)
+        if mass > 1:  # the constraint's own inertia (1 % of the mass) takes its share of a light box's force
+            assert sim.contact_force(box, pad) - f0 == pytest.approx(n * C * 0.01, rel=0.05)
+
+
+def test_compliant_pair_parameters_from_the_pair_mass():
+    """The conversion itself: the static spring k' d / R and the damper b' / R of MuJoCo's
+    soft constraint (R = factor (1 - d) / d A0) give back the N/m and N s/m asked for."""
+    import mujoco
+
+    from plugins.backends.mujoco.compliance import direct_solref, normal_factor
+
+    for cone in (mujoco.mjtCone.mjCONE_PYRAMIDAL, mujoco.mjtCone.mjCONE_ELLIPTIC):
+        for a0 in (0.2, 2000.0):
+            ref, imp = direct_solref(1e4, 50.0, a0, 0.3, cone=cone)
+            d = imp[0]
+            R = normal_factor(0.3, cone, 3, 1.0) * (1 - d) / d * a0
+            assert (-ref[0] / d**2) * d / R == pytest.approx(1e4) and (-ref[1] / d) / R == pytest.approx(50.0)
+            assert 1 / R >= 0.01 / a0 * (1 - 1e-9)  # the added inertia: at least 1 % of the pair's mass
+    with pytest.raises(ValueError, match="stiffness > 0"):
+        direct_solref(-1.0, 0.0, 1.0, 0.3, cone=mujoco.mjtCone.mjCONE_PYRAMIDAL)

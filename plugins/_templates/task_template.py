@@ -1,7 +1,7 @@
 """Template task: the smallest complete ``framework.interfaces.Task``. It imports only
 ``framework``: the scene through the Sim contract, everything control-related from
 ``framework.control``, no engine and no other plugin. It runs any robot whose signals
-include ``wrench_B``, on pybullet or Drake. Register it in your pyproject.toml::
+include ``wrench_B``, on pybullet, Drake or MuJoCo. Register it in your pyproject.toml::
 
     [project.entry-points."framework.tasks"]
     press = "my_package.press:PressTask"
@@ -92,7 +92,7 @@ class PressTask(Task):
 
     plugin_name: ClassVar[str] = "press"  # the name it is registered under
     outcomes: ClassVar[tuple[str, ...]] = ("success", "no_surface", "soft_surface")
-    backends: ClassVar[tuple[str, ...]] = ("pybullet", "drake")
+    backends: ClassVar[tuple[str, ...]] = ("pybullet", "drake", "mujoco")
     signals: ClassVar[tuple[str, ...]] = ("q", "dq", "pose_B_E", "wrench_B", "wrench_S")
     adds: ClassVar[tuple[str, ...]] = ("wrench_S",)  # on top of the robot's own
 

@@ -7,13 +7,11 @@ The grasp makes the held body a child body of the robot link, without a joint: i
 moves with the link exactly (no constraint offset), and ``release`` gives it back its
 free joint where it is. Friction: a pair of surfaces gets the smaller of its two
 Coulomb coefficients (``model.friction_priority``). Contacts are MuJoCo's soft
-constraints (the backend's ``solref``/``solimp``); ``contact_stiffness`` and
-``contact_damping`` set a body's contacts to MuJoCo's direct solref instead. Known
-limitation: MuJoCo reads that pair as a mass-normalised reference acceleration (1/s^2
-and 1/s), not as the N/m and N s/m the Sim contract states, so a "soft" body is
-stiffer than on pybullet and Drake by about the contact's effective mass (measured: the
-template press sinks 0.05 mm into a 5000 N/m pad on MuJoCo, 0.6 mm on pybullet,
-1.8 mm on Drake).
+constraints (the backend's ``solref``/``solimp``); a body's ``contact_stiffness`` (N/m)
+and ``contact_damping`` (N s/m) make each of its contact points that spring and damper,
+through explicit contact pairs whose MuJoCo parameters ``compliance`` converts from the
+pair's mass (measured: the template press sinks 0.59 mm into a 5000 N/m pad on MuJoCo
+and on pybullet, four contact points each; 1.8 mm on Drake's one-point contact).
 """
 from __future__ import annotations
 
@@ -27,6 +25,7 @@ from framework.errors import ConfigError, UnsupportedError
 from framework.interfaces import Mechanism
 from framework.scene import IDENTITY_POSE, Box, Capsule, ConvexHull, Cylinder, MechLink, check_mech_links
 from plugins.backends.common import single_shape_offset
+from plugins.backends.mujoco import compliance
 from plugins.backends.mujoco.model import NO_ROBOT_BITS, SCENE_BITS, friction_priority, to_wxyz, to_xyzw
 
 
@@ -103,10 +102,7 @@ class SceneBodies:
             g.contype, g.conaffinity = bits
             g.friction = [float(friction), 0.005, 0.0001]
             g.priority = friction_priority(friction)
-            if stiffness is not None:
-                g.solref = [-float(stiffness), -float(damping or 0.0)]
-            else:
-                g.solref, g.solimp = list(self._solref), list(self._solimp)
+            g.solref, g.solimp = list(self._solref), list(self._solimp)  # compliant: set per pair
 
     def _stiff_joint(self, j) -> None:
         """Joint limits and Coulomb friction (``frictionloss``) of scene joints as stiff as
@@ -139,8 +135,48 @@ class SceneBodies:
         self._spec_body(sb)
         return len(self._bodies) - 1
 
+    def _sync_pairs(self) -> None:
+        """Before a compile: one explicit contact pair for each geom of a compliant body
+        (``contact_stiffness``) and each geom it can touch, with the smaller friction;
+        their solref/solimp follow in ``_after_build`` (see ``compliance``)."""
+        spec = self._spec
+        for p in self._pairs:
+            spec.delete(p)
+        self._pairs, self._pair_kc = [], []
+        soft = {sb.name: (sb.stiffness, sb.damping or 0.0) for sb in self._bodies if sb.stiffness is not None}
+        if not soft:
+            return
+        geoms = list(spec.geoms)
+        for i, g in enumerate(geoms):
+            if not g.name:
+                g.name = f"geom{i}_{g.parent.name}"
+        welds = compliance.weld_parents(spec)
+        for i, g in enumerate(geoms):
+            for h in geoms[i + 1:]:
+                kg, kh = soft.get(g.parent.name), soft.get(h.parent.name)
+                if (kg is None and kh is None) or not compliance.can_collide(g, h, welds):
+                    continue
+                k = compliance.series(kg and kg[0], kh and kh[0])
+                c = compliance.series(kg and kg[1], kh and kh[1])
+                p = spec.add_pair(geomname1=g.name, geomname2=h.name)
+                mu = compliance.contact_friction(g, h)
+                p.friction, p.condim = [mu, mu, 0.005, 0.0001, 0.0001], 3
+                self._pairs.append(p)
+                self._pair_kc.append((k, c, mu))
+
+    def _set_pair_params(self) -> None:
+        """After a compile: each compliant pair's solref/solimp from the model's A0."""
+        m = self.m
+        for i, (k, c, mu) in enumerate(self._pair_kc):
+            b1, b2 = m.geom_bodyid[m.pair_geom1[i]], m.geom_bodyid[m.pair_geom2[i]]
+            a0 = float(m.body_invweight0[b1, 0] + m.body_invweight0[b2, 0])
+            ref, imp = compliance.direct_solref(k, c, a0, mu, cone=m.opt.cone, condim=int(m.pair_dim[i]),
+                                                impratio=float(m.opt.impratio), timestep=float(m.opt.timestep))
+            m.pair_solref[i], m.pair_solimp[i] = ref, imp
+
     def _after_build(self) -> None:
         m = self.m
+        self._set_pair_params()
         for sb in self._bodies:
             sb.bodies = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, sb.name)]
             if sb.hinge is not None:
@@ -256,6 +292,7 @@ class SceneBodies:
     def ignore_robot_collisions(self, body) -> None:
         sb = self._record(body)
         sb.ignore_robot = True
+        self._dirty = self._dirty or bool(self._pairs)  # the compliant pairs follow the bits
         for g in self._spec.body(sb.name).geoms:
             g.contype, g.conaffinity = NO_ROBOT_BITS
         if self.m is not None and not self._dirty:
@@ -274,6 +311,7 @@ class SceneBodies:
     def set_friction(self, body, friction: float) -> None:
         sb = self._record(body)
         sb.friction = float(friction)
+        self._dirty = self._dirty or bool(self._pairs)  # and their friction
         for g in self._spec.body(sb.name).geoms:
             g.friction = [float(friction), 0.005, 0.0001]
             g.priority = friction_priority(friction)

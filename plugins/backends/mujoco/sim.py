@@ -66,6 +66,7 @@ class MuJoCoSim(SceneBodies, DelegatedDynamics, Sim):
         self._dirty = True
         self._bodies = []  # scene.SceneBody records
         self._mechs = []
+        self._pairs, self._pair_kc = [], []  # compliant contact pairs (scene._sync_pairs)
         self._q = np.asarray(robot.home, float).copy()
         self._dq = np.zeros(robot.dof)
         self._finger_half = 0.0
@@ -126,6 +127,7 @@ class MuJoCoSim(SceneBodies, DelegatedDynamics, Sim):
         if not self._dirty:
             return
         first = self.m is None
+        self._sync_pairs()  # compliant contacts as explicit pairs (scene)
         if first:
             self.m = self._spec.compile()
             self.d = mujoco.MjData(self.m)
