@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from scipy.signal import find_peaks
 
+from framework import registry
 from framework.errors import ConfigError, UnsupportedError
 from framework.testing_sim import check_task
 from plugins.backends.pybullet import PyBulletBackend
@@ -15,11 +16,17 @@ from plugins.tasks.key import KeyTask
 
 # seed 1: every outcome behaves as designed (see the measurements in the task docstring)
 SEED = 1
+#: the engines the outcome tests run on (Drake's key trial: tests/test_drake.py)
+BACKENDS = ["pybullet", "mujoco"]
 
 
-@pytest.fixture(scope="module")
-def trials():
-    return check_task(KeyTask(), Franka(), PyBulletBackend(), seed=SEED)
+def _backend(name):
+    return registry.get("backend", name)()
+
+
+@pytest.fixture(scope="module", params=BACKENDS)
+def trials(request):
+    return check_task(KeyTask(), Franka(), _backend(request.param), seed=SEED)
 
 
 def _insertion_force(tr, task):
@@ -121,12 +128,13 @@ def test_conf_keys_equal_constructor_params():
     assert cfg == {k: list(v) if isinstance(v, tuple) else v for k, v in KeyTask.default_params().items()}
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("seed", [0, 3])
-def test_the_right_key_stays_at_the_stop_in_other_seeds(seed):
+def test_the_right_key_stays_at_the_stop_in_other_seeds(seed, backend):
     # seed 0: the blade used to slip through the keyway walls and the plug sprang back;
     # seed 3 (largest keyhole offset): the key used to jam 1 mm short
     task = KeyTask()
-    m = task.run(Franka(), PyBulletBackend(), "success", seed).meta
+    m = task.run(Franka(), _backend(backend), "success", seed).meta
     assert abs(m["insertion_depth"] - task.key_depth) < 3e-4, m["insertion_depth"]
     assert m["plug_angle_final"] > task.end_stop_angle - math.radians(5), math.degrees(m["plug_angle_final"])
 

@@ -261,3 +261,28 @@ def test_compliant_pair_parameters_from_the_pair_mass():
             assert 1 / R >= 0.01 / a0 * (1 - 1e-9)  # the added inertia: at least 1 % of the pair's mass
     with pytest.raises(ValueError, match="stiffness > 0"):
         direct_solref(-1.0, 0.0, 1.0, 0.3, cone=mujoco.mjtCone.mjCONE_PYRAMIDAL)
+
+
+def test_light_parts_get_contacts_of_min_contact_stiffness():
+    """A 1 g box pressed with 1 N onto a table: MuJoCo's default contact would give it
+    a 0.84 mm sink (measured); the backend shortens its contacts' time constant (and
+    the physics step with it) to ``min_contact_stiffness`` per contact point. A world
+    without movable scene bodies keeps the backend's step."""
+    backend = MuJoCoBackend()
+    sim = backend.create(Franka())
+    table = sim.add_box((0.1, 0.1, 0.02), (2.0, 0, -0.02, 0, 0, 0, 1))
+    box = sim.add_box((0.005, 0.005, 0.005), (2.0, 0, 0.005, 0, 0, 0, 1), mass=0.001)
+    F = 1.0
+    sim.state()  # builds the world
+    for _ in range(300):
+        sim.d.xfrc_applied[sim._bodies[box].bodies[0], 2] = -F
+        sim.step(np.zeros(7))
+    n = len(sim._contacts(sim._bodies_of(box), sim._bodies_of(table)))
+    sink = 0.005 - sim.body_pose(box)[2]
+    assert sim.substeps > 1 and sim.m.opt.timestep * sim.substeps == pytest.approx(sim.timestep)
+    assert n == 4 and sink == pytest.approx((F + 0.001 * 9.81) / (n * backend.min_contact_stiffness), rel=0.05), sink
+    assert np.min(sim.m.pair_solref[:, 0]) >= 2 * sim.m.opt.timestep * (1 - 1e-9)
+    bare = MuJoCoBackend().create(Franka())
+    bare.add_box((0.1, 0.1, 0.02), (2.0, 0, -0.02, 0, 0, 0, 1))
+    bare.step(np.zeros(7))
+    assert bare.substeps == 1 and bare.m.npair == 0 and bare.m.opt.timestep == pytest.approx(1e-3)

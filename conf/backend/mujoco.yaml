@@ -11,3 +11,4 @@ contact_timeconst: 0.02  # s, contact soft-constraint time constant (solref[0]);
 contact_dampratio: 1.0  # 1, contact soft-constraint damping ratio (solref[1])
 native_ccd: true  # MuJoCo's native convex collision (true) or the libccd fallback (false: slower, no wrong normals on stiff contacts)
 contact_impedance: [0.9, 0.95]  # (dmin, dmax) in (0, 1), contact impedance (solimp[0:2]); nearer 1 = harder (light bodies need ~0.99)
+min_contact_stiffness: 1000000.0  # N/m, least static stiffness of a movable scene body's contact: lighter parts get shorter contact time constants and the world a shorter physics step

@@ -84,6 +84,16 @@ Physics model (pybullet)
     2 degrees; with the wrong key the blade may still slip in hold (seeds 0, 2), so the
     robot's moment falls to ~0 there.
 
+On MuJoCo
+    The lock is the same mechanism (a hinge and slides with limits, the block as the held
+    hinge's Coulomb friction). The backend gives the light wafers contacts as stiff as
+    its ``min_contact_stiffness`` (short contact time constants and physics steps; MuJoCo's
+    default contacts let the wafers sink 2 mm and the key pass under them). Measured
+    (seeds 0-3, MuJoCo 4.1, default backend): the right key inserts to 27.0 mm and turns to
+    89.3-89.4 degrees (seed 2: unachieved at 2.2 degrees, as on pybullet), wrong key and
+    short insertion stop at 2.1-3.2 degrees, insertion resistance 0.8-1.5 N mean with 8-12
+    peaks up to 4-6 N; the robot's moment stays at the limit against the wrong key.
+
 Source
     TPEM paper's key experiment (Franka Emika: key grasped and placed in front of the
     lock, inserted, turned; outcomes success, incomplete insertion, wrong key). Lock
@@ -234,7 +244,7 @@ class KeyTask(Task):
     version: ClassVar[int] = 3
     robots: ClassVar[tuple[str, ...]] = ()  # any robot with what `needs` lists
     needs: ClassVar[tuple[str, ...]] = ("gripper",)
-    backends: ClassVar[tuple[str, ...]] = ("pybullet", "drake")
+    backends: ClassVar[tuple[str, ...]] = ("pybullet", "drake", "mujoco")
     signals: ClassVar[tuple[str, ...]] = ("q", "dq", "pose_B_E", "wrench_B", "wrench_S")
 
     param_rules = {

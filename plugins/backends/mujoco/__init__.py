@@ -63,6 +63,17 @@ class MuJoCoBackend(Backend):
             zero and at 1 mm penetration), each in (0, 1): nearer 1 is harder. A contact
             carrying F on a body of effective mass m settles about (1 - d) d F
             timeconst^2 / m deep, so light bodies (a 0.5 g lock wafer) need d near 1.
+        min_contact_stiffness: the least static stiffness of a movable scene body's contact,
+            N/m. MuJoCo's standard contact is stiffer the heavier the body (about
+            m / (c (1 - dmin) timeconst^2); c: 1 on elliptic cones, mu^2 (1 + mu^2) / 2 on
+            pyramidal ones), so a light part gets a softer contact than the parts it
+            touches: a movable body's contacts get the time constant that gives this
+            stiffness where that is shorter than ``contact_timeconst``, and the world a
+            physics step of at most half of it (see ``compliance``). 1e6 N/m: 10 N sink
+            10 um, well below the tasks' 0.1 mm clearances and tolerances (metal contacts
+            are stiffer still: Hertz 1e7-1e8 N/m; Drake's default point contact 1e7 N/m).
+            Measured: the key's 0.3 g lock wafers get 0.42 ms and the key world 0.2 ms
+            steps; the door's 1.5 kg panel 4 ms at 1 ms steps; peg has no movable body.
         native_ccd: MuJoCo's native convex collision code (True) or its libccd fallback
             (False: slower, but without the wrong contact normals that jam stiff contacts).
     """
@@ -81,6 +92,7 @@ class MuJoCoBackend(Backend):
         "contact_timeconst": positive,
         "contact_dampratio": positive,
         "native_ccd": one_of(True, False),
+        "min_contact_stiffness": positive,
         "contact_impedance": impedance_pair,
     }
 
@@ -88,7 +100,7 @@ class MuJoCoBackend(Backend):
                  integrator: str = "implicitfast", solver: str = "newton", cone: str = "pyramidal",
                  iterations: int = 100, noslip_iterations: int = 0, impratio: float = 1.0,
                  contact_timeconst: float = 0.02, contact_dampratio: float = 1.0, native_ccd: bool = True,
-                 contact_impedance: tuple = (0.9, 0.95)):
+                 contact_impedance: tuple = (0.9, 0.95), min_contact_stiffness: float = 1e6):
         self._store_params(locals())
 
     def create(self, robot: Robot, *, seed: int = 0) -> MuJoCoSim:

@@ -21,6 +21,15 @@ contact point carries the stiffness (as in pybullet, where ``contactStiffness`` 
 manifold point; a flat face resting on a box or cylinder face makes 4 points in both
 engines, so it sinks F / (4 K); Drake's point contact makes one).
 
+Movable bodies (the same pairs, for every free, hinged or mechanism body of the scene):
+MuJoCo's standard solref (timeconst tc, dampratio z) makes a contact row the static
+spring K = d^2 / (dmax^2 tc^2 z^2 R) with the R above, i.e. about m / (c (1 - d) tc^2): a
+0.3 g lock wafer gets a thousandth of the stiffness of a body of a few hundred grams from
+the same settings and sinks tenths of a millimetre under its spring. Each such pair gets
+the time constant that makes it ``min_contact_stiffness`` N/m stiff (``light_timeconst``)
+where that is shorter than the default, and the world a physics step of at most half of
+the shortest (MuJoCo's bound: timeconst >= 2 steps).
+
 Impedance: d is chosen so that the added inertia 1/R is 1 % of the pair's mass (1 / A0),
 or more where the explicit spring and damper need it to stay stable at the physics step
 h (1/R >= h^2 K and >= h C): the contact is then close to a pure spring-damper. Known
@@ -28,6 +37,8 @@ limitation: MuJoCo's friction on such a contact is soft too: inside the cone it 
 viscous force of (mu^2 / 2) C (pyramidal) rather than a sticking one.
 """
 from __future__ import annotations
+
+import math
 
 import mujoco
 
@@ -62,6 +73,27 @@ def direct_solref(stiffness: float, damping: float, inv_weight: float, friction:
     return [-stiffness * d * R, -damping * d * R], [d, d, 0.001, 0.5, 2.0]
 
 
+def light_timeconst(k_min: float, inv_weight: float, friction: float, *, cone: int, solimp, dampratio: float,
+                    condim: int = 3, impratio: float = 1.0) -> float:
+    """Time constant (s) of MuJoCo's standard solref that makes a contact row with A0
+    ``inv_weight`` (1/kg) the static spring ``k_min`` (N/m) at the impedance of a shallow
+    penetration (``solimp[0]``; see the module docstring); inf where A0 is 0."""
+    d, dmax = float(solimp[0]), float(solimp[1])
+    c = normal_factor(friction, cone, condim, impratio)
+    if inv_weight <= 0 or c <= 0:
+        return math.inf  # nothing moves along the normal (A0 = 0) or no friction edges: no bound
+    return d / (dmax * dampratio * math.sqrt(k_min * c * (1.0 - d) * inv_weight))
+
+
+def light_mass_bound(k_min: float, timeconst: float, dampratio: float, solimp) -> float:
+    """Mass (kg) above which a movable body's default contacts (``timeconst``,
+    ``dampratio``) are at least ``k_min`` N/m stiff for friction <= 1 and either cone
+    (normal factor <= 1, A0 <= 1/m), with a factor 2 for the other body's share of A0:
+    lighter bodies get explicit pairs."""
+    d = float(solimp[0])
+    return 2.0 * k_min * (1.0 - d) * (timeconst * dampratio) ** 2 / d ** 2
+
+
 def series(a: float | None, b: float | None) -> float | None:
     """Two compliances in series (N/m or N s/m); None is rigid."""
     if a is None or b is None:
@@ -85,10 +117,21 @@ def weld_parents(spec) -> dict:
     return out
 
 
-def can_collide(g, h, welds: dict) -> bool:
-    """Whether MuJoCo's dynamic collision would test geoms g and h: compatible bits, not on
-    one weld body, not parent and child (unless the parent is the world), not both static."""
+def excluded(spec) -> set:
+    """The body-name pairs of the spec's ``<exclude>`` elements, both orders."""
+    out = set()
+    for e in spec.excludes:
+        out |= {(e.bodyname1, e.bodyname2), (e.bodyname2, e.bodyname1)}
+    return out
+
+
+def can_collide(g, h, welds: dict, excludes: set = frozenset()) -> bool:
+    """Whether MuJoCo's dynamic collision would test geoms g and h: compatible bits, not
+    excluded, not on one weld body, not parent and child (unless the parent is the world),
+    not both static."""
     if not ((g.contype & h.conaffinity) or (h.contype & g.conaffinity)):
+        return False
+    if (g.parent.name, h.parent.name) in excludes:
         return False
     (wg, pg), (wh, ph) = welds.get(g.parent.name, ("", "")), welds.get(h.parent.name, ("", ""))
     if wg == wh:

@@ -15,6 +15,7 @@ and on pybullet, four contact points each; 1.8 mm on Drake's one-point contact).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -135,44 +136,71 @@ class SceneBodies:
         self._spec_body(sb)
         return len(self._bodies) - 1
 
+    def _movable_masses(self) -> dict:
+        """Mass (kg) of every movable scene body by name: free and hinged bodies, mechanism links."""
+        out = {sb.name: sb.mass for sb in self._bodies if sb.parent is None and (sb.mass > 0 or sb.hinge)}
+        for mech in self._mechs:
+            out.update(mech.masses())
+        return out
+
     def _sync_pairs(self) -> None:
         """Before a compile: one explicit contact pair for each geom of a compliant body
-        (``contact_stiffness``) and each geom it can touch, with the smaller friction;
-        their solref/solimp follow in ``_after_build`` (see ``compliance``)."""
+        (``contact_stiffness``) or of a light movable body (``compliance.light_mass_bound``)
+        and each geom it can touch, with the smaller friction; their solref/solimp follow
+        in ``_after_build`` (see ``compliance``)."""
         spec = self._spec
-        for p in self._pairs:
-            spec.delete(p)
+        for p in list(spec.pairs):  # by name: deleting a body may already have taken its pairs
+            if p.name.startswith("cpair"):
+                spec.delete(p)
         self._pairs, self._pair_kc = [], []
         soft = {sb.name: (sb.stiffness, sb.damping or 0.0) for sb in self._bodies if sb.stiffness is not None}
-        if not soft:
+        bound = compliance.light_mass_bound(self.backend.min_contact_stiffness, *self._solref, self._solimp)
+        light = {n for n, mass in self._movable_masses().items() if mass < bound}
+        if not soft and not light:
             return
         geoms = list(spec.geoms)
         for i, g in enumerate(geoms):
             if not g.name:
                 g.name = f"geom{i}_{g.parent.name}"
-        welds = compliance.weld_parents(spec)
+        welds, excludes = compliance.weld_parents(spec), compliance.excluded(spec)
         for i, g in enumerate(geoms):
             for h in geoms[i + 1:]:
                 kg, kh = soft.get(g.parent.name), soft.get(h.parent.name)
-                if (kg is None and kh is None) or not compliance.can_collide(g, h, welds):
+                is_light = g.parent.name in light or h.parent.name in light
+                if (kg is None and kh is None and not is_light) or not compliance.can_collide(g, h, welds, excludes):
                     continue
                 k = compliance.series(kg and kg[0], kh and kh[0])
                 c = compliance.series(kg and kg[1], kh and kh[1])
-                p = spec.add_pair(geomname1=g.name, geomname2=h.name)
+                p = spec.add_pair(name=f"cpair{len(self._pairs)}", geomname1=g.name, geomname2=h.name)
                 mu = compliance.contact_friction(g, h)
                 p.friction, p.condim = [mu, mu, 0.005, 0.0001, 0.0001], 3
                 self._pairs.append(p)
                 self._pair_kc.append((k, c, mu))
 
     def _set_pair_params(self) -> None:
-        """After a compile: each compliant pair's solref/solimp from the model's A0."""
+        """After a compile: each explicit pair's solref/solimp from the model's A0: a
+        compliant pair's spring and damper; a light body's pair the time constant of
+        ``min_contact_stiffness`` where that is shorter than the default, the physics step
+        shortened to at most half the shortest (the control period kept a multiple)."""
         m = self.m
-        for i, (k, c, mu) in enumerate(self._pair_kc):
-            b1, b2 = m.geom_bodyid[m.pair_geom1[i]], m.geom_bodyid[m.pair_geom2[i]]
-            a0 = float(m.body_invweight0[b1, 0] + m.body_invweight0[b2, 0])
-            ref, imp = compliance.direct_solref(k, c, a0, mu, cone=m.opt.cone, condim=int(m.pair_dim[i]),
-                                                impratio=float(m.opt.impratio), timestep=float(m.opt.timestep))
-            m.pair_solref[i], m.pair_solimp[i] = ref, imp
+        ids = [m.pair(f"cpair{j}").id for j in range(len(self._pair_kc))]  # the model's order may differ
+        a0 = [float(m.body_invweight0[m.geom_bodyid[m.pair_geom1[i]], 0] + m.body_invweight0[m.geom_bodyid[m.pair_geom2[i]], 0])
+              for i in ids]
+        cone, imp = m.opt.cone, float(m.opt.impratio)
+        tcs = {j: min(self._solref[0], compliance.light_timeconst(
+            self.backend.min_contact_stiffness, a0[j], mu, cone=cone, solimp=self._solimp, dampratio=self._solref[1],
+            condim=int(m.pair_dim[ids[j]]), impratio=imp)) for j, (k, _, mu) in enumerate(self._pair_kc) if k is None}
+        self.substeps = self._base_substeps
+        if tcs and min(tcs.values()) < 2.0 * self.timestep / self.substeps:
+            self.substeps = math.ceil(self.timestep / (0.5 * min(tcs.values())) - 1e-9)
+        m.opt.timestep = self._spec.option.timestep = self.timestep / self.substeps
+        for j, (k, c, mu) in enumerate(self._pair_kc):
+            i = ids[j]
+            if k is None:
+                m.pair_solref[i], m.pair_solimp[i] = [max(tcs[j], 2.0 * m.opt.timestep), self._solref[1]], self._solimp
+            else:
+                m.pair_solref[i], m.pair_solimp[i] = compliance.direct_solref(
+                    k, c, a0[j], mu, cone=cone, condim=int(m.pair_dim[i]), impratio=imp, timestep=float(m.opt.timestep))
 
     def _after_build(self) -> None:
         m = self.m
@@ -381,6 +409,7 @@ class MuJoCoMechanism(Mechanism):
         check_mech_links(links)
         self._sim = sim
         self._names = [f"mech{k}_link{i}" for i in range(len(links))]
+        self._masses = [float(lk.mass) for lk in links]
         spec = sim._spec
         base = spec.worldbody.add_body(name=f"mech{k}_base", pos=list(base_pose[:3]), quat=to_wxyz(base_pose[3:]))
         bodies = []
@@ -400,6 +429,10 @@ class MuJoCoMechanism(Mechanism):
         for x in range(len(names)):
             for y in range(x + 1, len(names)):
                 spec.add_exclude(bodyname1=names[x], bodyname2=names[y])
+
+    def masses(self) -> dict:
+        """Mass (kg) of each link body by name."""
+        return dict(zip(self._names, self._masses))
 
     def _index(self) -> None:
         m = self._sim.m

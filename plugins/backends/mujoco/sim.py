@@ -52,7 +52,7 @@ class MuJoCoSim(SceneBodies, DelegatedDynamics, Sim):
         self.backend = backend
         self.timestep = 1.0 / float(robot.control_rate)
         h = backend.timestep or 1.0 / backend.physics_rate
-        self.substeps = max(1, math.ceil(self.timestep / h - 1e-9))
+        self.substeps = self._base_substeps = max(1, math.ceil(self.timestep / h - 1e-9))  # scene may shorten
         if backend.timestep and abs(self.timestep / backend.timestep - self.substeps) > 1e-6:
             raise ConfigError(f"mujoco: timestep={backend.timestep!r} must divide the control period "
                               f"{self.timestep!r} s of robot {robot.plugin_name!r}")
