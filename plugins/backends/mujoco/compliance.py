@@ -62,9 +62,10 @@ def direct_solref(stiffness: float, damping: float, inv_weight: float, friction:
     """(solref, solimp) of a contact pair that make each of its contact points the spring
     ``stiffness`` (N/m) and damper ``damping`` (N s/m) along the normal. ``inv_weight``:
     the pair's A0 (1/kg; MuJoCo's ``body_invweight0[:, 0]`` of both bodies summed)."""
-    if not (stiffness > 0 and damping >= 0 and inv_weight > 0 and friction > 0):
+    if not (stiffness > 0 and damping >= 0 and inv_weight > 0 and (friction > 0 or condim == 1)):
         raise ValueError(f"mujoco: a compliant pair needs stiffness > 0 N/m, damping >= 0 N s/m, a movable body "
-                         f"and friction > 0, got {stiffness!r}, {damping!r}, {inv_weight!r}, {friction!r}")
+                         f"and friction > 0 (or condim 1), got {stiffness!r}, {damping!r}, {inv_weight!r}, "
+                         f"{friction!r}")
     c = normal_factor(friction, cone, condim, impratio)
     added = max(_ADDED_INERTIA_SHARE / inv_weight, timestep ** 2 * stiffness, timestep * damping)  # kg, = 1/R
     x = 1.0 / (added * c * inv_weight)  # (1 - d) / d

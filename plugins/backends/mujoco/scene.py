@@ -173,7 +173,7 @@ class SceneBodies:
                 c = compliance.series(kg and kg[1], kh and kh[1])
                 p = spec.add_pair(name=f"cpair{len(self._pairs)}", geomname1=g.name, geomname2=h.name)
                 mu = compliance.contact_friction(g, h)
-                p.friction, p.condim = [mu, mu, 0.005, 0.0001, 0.0001], 3
+                p.friction, p.condim = [mu, mu, 0.005, 0.0001, 0.0001], 3 if mu > 0 else 1  # 1: frictionless
                 self._pairs.append(p)
                 self._pair_kc.append((k, c, mu))
 
