@@ -139,13 +139,15 @@ def test_the_right_key_stays_at_the_stop_in_other_seeds(seed, backend):
     assert m["plug_angle_final"] > task.end_stop_angle - math.radians(5), math.degrees(m["plug_angle_final"])
 
 
-def test_a_right_key_whose_plug_does_not_turn_is_unachieved():
-    """Seed 2: the lock's 4.9 mrad tilt leaves the deepest wafer 0.12 mm off its shear
-    line under the right key, and the plug stays near 2 degrees. That is no success: the
-    trial is labelled unachieved, with what was asked and why, and protocols leave it out."""
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_right_key_whose_plug_does_not_turn_is_unachieved(backend):
+    """Seed 2: the lock's 4.9 mrad tilt leaves the deepest wafer 0.12 mm (MuJoCo: 0.15 mm)
+    off its shear line under the right key, and the plug stays near 2 degrees. That is no
+    success: the trial is labelled unachieved, with what was asked and why, and protocols
+    leave it out."""
     from framework.trial import UNACHIEVED, split_unachieved
 
-    tr = KeyTask().run(Franka(), PyBulletBackend(), "success", 2)
+    tr = KeyTask().run(Franka(), _backend(backend), "success", 2)
     assert tr.label == UNACHIEVED and tr.onset is None
     assert tr.meta["requested"] == "success" and "plug turned" in tr.meta["unachieved"]
     assert math.degrees(tr.meta["plug_angle_max"]) < 10
