@@ -11,7 +11,10 @@ constraints (the backend's ``solref``/``solimp``); a body's ``contact_stiffness`
 and ``contact_damping`` (N s/m) make each of its contact points that spring and damper,
 through explicit contact pairs whose MuJoCo parameters ``compliance`` converts from the
 pair's mass (measured: the template press sinks 0.59 mm into a 5000 N/m pad on MuJoCo
-and on pybullet, four contact points each; 1.8 mm on Drake's one-point contact).
+and on pybullet, four contact points each; 1.8 mm on Drake's one-point contact). The
+contacts of movable scene bodies (free, hinged, mechanism links) are explicit pairs too,
+each at least the backend's ``min_contact_stiffness`` stiff (a shorter time constant, and
+the world's physics step shortened with it, for light parts such as a lock's wafers).
 """
 from __future__ import annotations
 
