@@ -131,6 +131,11 @@ class Dynamics(ABC):
         """Joint torques (dof,) N m that give the accelerations ``ddq`` (rad/s^2) at
         (q, dq): M(q) ddq + C(q, dq) dq + g(q)."""
 
+    def inverse_dynamics_batch(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+        """``inverse_dynamics`` of each row of q, dq, ddq (N, dof) -> (N, dof) N m. This
+        default asks row by row; a compiled model answers it in one call."""
+        return np.array([self.inverse_dynamics(a, b, c) for a, b, c in zip(q, dq, ddq)]).reshape(np.shape(q))
+
 
 class Mechanism(ABC):
     """An articulated scene body made by ``Sim.add_mechanism``: a fixed base and rigid

@@ -1,5 +1,6 @@
 """What the engines' Sims share: the ``Dynamics`` queries answered by an engine's query
-object of one robot, the robot *model* of estimation and control built on it, the seeded
+object of one robot, the robot *model* of estimation and control (the compiled chain
+model of ``framework.control.chain`` with the link factors the engine drew), the seeded
 draw of the model's mass errors (one stream per seed, so that every engine perturbs the
 same links by the same factors), and the ``add_body`` rule for a single shape's pose.
 """
@@ -9,6 +10,7 @@ import dataclasses
 
 import numpy as np
 
+from framework.control.chain import ChainModel
 from framework.interfaces import Dynamics
 from framework.scene import IDENTITY_POSE
 
@@ -34,15 +36,34 @@ class DelegatedDynamics(Dynamics):
     def inverse_dynamics(self, q, dq, ddq):
         return self._dyn.inverse_dynamics(q, dq, ddq)
 
+    def inverse_dynamics_batch(self, q, dq, ddq):
+        return self._dyn.inverse_dynamics_batch(q, dq, ddq)
+
 
 class DynamicsModel(DelegatedDynamics):
     """The robot model used for estimation and control (``Sim.model``): the robot's
-    kinematics with link masses and inertias perturbed. Arm joints only, base frame."""
+    kinematics with link masses and inertias perturbed. Arm joints only, base frame.
 
-    def __init__(self, dyn, mass_scale: np.ndarray):
-        self._dyn = dyn
+    The queries are answered by ``chain``, the compiled model of the robot's URDF
+    (``framework.control.chain.ChainModel``) with the factors the engine drew applied to
+    the same links; ``engine`` is the engine's own query object on its perturbed copy
+    (``link_names``: the links of ``mass_scale``, in order; ``finger_q``: the finger
+    opening it holds, which the chain follows: ``engine.on_fingers``). Both agree to
+    rounding (tests/test_chain.py); the Sims' ``control_inputs`` take J and the bias
+    from ``chain``."""
+
+    def __init__(self, engine, mass_scale: np.ndarray, robot):
+        self.engine = engine
         #: factor applied to each non-root link's mass and inertia in the model (1 = exact)
         self.mass_scale = mass_scale
+        names = list(engine.link_names)
+        if len(names) != len(mass_scale):
+            raise ValueError(f"{len(mass_scale)} mass factors for {len(names)} links")
+        fingers = tuple(robot.finger_joints)
+        self._dyn = self.chain = ChainModel(robot.urdf_path(), robot.arm_joints, frames=robot.frames,
+                                            ee_frame=robot.ee_frame, mass_scale=dict(zip(names, mass_scale)),
+                                            frozen=dict(zip(fingers, np.asarray(engine.finger_q, float))))
+        engine.on_fingers = lambda value: self.chain.set_frozen(dict(zip(fingers, np.asarray(value, float))))
 
 
 def model_error_rng(seed: int) -> np.random.Generator:

@@ -1,11 +1,15 @@
 """Estimators the robots' controllers run on their own sensors, shared by the robot
 plugins. All causal (sample k uses samples up to k), so computing them in batch after
-a run gives what the robot computes online."""
+a run gives what the robot computes online. The model's inverse dynamics is asked once
+for the whole recording (``Dynamics.inverse_dynamics_batch``: one compiled call on the
+Sims' chain model) and the low-pass filter is a compiled loop (numba, as
+framework/control/kernel.py: a numpy row operation per sample cost ~1 µs each)."""
 from __future__ import annotations
 
 import math
 
 import numpy as np
+from numba import njit
 
 from framework.errors import UnsupportedError
 
@@ -17,25 +21,31 @@ def external_torque(model, q: np.ndarray, dq: np.ndarray, tau_measured: np.ndarr
     difference of dq (one-sample delay), the estimate is low-passed (first order,
     ``cutoff`` Hz) and the mean over the unloaded ``calibration`` samples is removed
     (the TPEM paper's bias calibration)."""
-    n = len(q)
     raw = np.zeros_like(tau_measured)
     ddq = (dq[1:] - dq[:-1]) / dt  # row k - 1: the difference ending at sample k
-    inv = model.inverse_dynamics
-    for k in range(1, n):
-        raw[k] = inv(q[k - 1], dq[k - 1], ddq[k - 1])
-    raw[1:] -= tau_measured[:-1]
+    if len(q) > 1:
+        raw[1:] = model.inverse_dynamics_batch(q[:-1], dq[:-1], ddq) - tau_measured[:-1]
     return calibrated(low_pass(raw, dt, cutoff), calibration)
 
 
 def low_pass(x: np.ndarray, dt: float, cutoff: float) -> np.ndarray:
-    """First-order low-pass filter along axis 0, as robot controllers run it."""
+    """First-order low-pass filter along axis 0, as robot controllers run it:
+    y_k = y_{k-1} + a (x_k - y_{k-1}), y_{-1} = x_0, a = 1 - exp(-2 pi cutoff dt)."""
     a = 1.0 - math.exp(-2 * math.pi * cutoff * dt)
-    out = np.empty_like(x)
-    acc = x[0].copy()
-    for k in range(len(x)):
-        acc += a * (x[k] - acc)
-        out[k] = acc
+    x = np.ascontiguousarray(x, dtype=float)
+    out = np.empty(x.shape)
+    if len(x):
+        _low_pass(x.reshape(len(x), -1), a, out.reshape(len(x), -1))
     return out
+
+
+@njit(cache=True)
+def _low_pass(x, a, out):
+    for c in range(x.shape[1]):
+        acc = x[0, c]
+        for k in range(x.shape[0]):
+            acc += a * (x[k, c] - acc)
+            out[k, c] = acc
 
 
 def calibrated(x: np.ndarray, calibration: slice) -> np.ndarray:

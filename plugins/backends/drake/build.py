@@ -143,9 +143,6 @@ class PlantBuilder:
         self._arm_v = nq + np.array([j.velocity_start() for j in arm])  # in x = [q; v]
         self._arm_vi = self._arm_v - nq
         self._ee_body = names[robot.frames.get(robot.ee_frame, robot.ee_frame)]
-        # control_inputs' Jacobian: rows (linear, angular) of Drake's (angular, linear), arm columns
-        self._ee_frame, self._W = self._ee_body.body_frame(), plant.world_frame()
-        self._J_idx = np.ix_([3, 4, 5, 0, 1, 2], self._arm_vi)
         ft = getattr(robot, "ft_joint", None)
         self._ft_joint = plant.GetJointByName(ft, instance) if ft else None
         self._names = names

@@ -17,7 +17,11 @@ from plugins.backends.drake.urdf import add_robot
 
 class RobotQueries(Dynamics):
     """Kinematic and dynamic queries of the robot alone (no scene) on a continuous plant:
-    arm joints in the interface; the fingers sit at ``finger_q`` (m) with zero velocity."""
+    arm joints in the interface; the fingers sit at ``finger_q`` (m) with zero velocity.
+    ``link_names``: the non-root links in plant order (the order of ``mass_scale``)."""
+
+    #: called with the new finger opening when ``finger_q`` is set (the chain model follows)
+    on_fingers = None
 
     def __init__(self, robot: Robot, urdf: str, massless=(), mass_scale_rng: np.random.Generator | None = None,
                  model_error: float = 0.0):
@@ -30,7 +34,7 @@ class RobotQueries(Dynamics):
         self.arm_q = as_slice([joints[n].position_start() for n in robot.arm_joints])
         self.arm_v = as_slice([joints[n].velocity_start() for n in robot.arm_joints])
         self.finger_q_idx = np.array([joints[n].position_start() for n in robot.finger_joints], dtype=int)
-        self.finger_q = np.zeros(len(robot.finger_joints))
+        self._finger_q = np.zeros(len(robot.finger_joints))
         self.nq, self.nv = plant.num_positions(), plant.num_velocities()
         self._frames = dict(robot.frames)
         self._ee = robot.ee_frame
@@ -41,6 +45,7 @@ class RobotQueries(Dynamics):
         # one factor for the mass and the inertia of each non-root link (massless ones keep
         # 1), drawn in link order like the pybullet backend, so both give the same model
         bodies = [plant.get_body(b) for b in plant.GetBodyIndices(self.instance)]
+        self.link_names = [b.name() for b in bodies[1:]]
         self.mass_scale = np.ones(len(bodies) - 1)
         if mass_scale_rng is not None:
             for i, body in enumerate(bodies[1:]):
@@ -51,6 +56,17 @@ class RobotQueries(Dynamics):
                 self.mass_scale[i] = s
                 body.SetSpatialInertiaInBodyFrame(self.ctx, SpatialInertia(M.get_mass() * s, M.get_com(),
                                                                             M.get_unit_inertia()))
+
+    @property
+    def finger_q(self) -> np.ndarray:
+        """Finger joint positions (m) the queries hold the fingers at."""
+        return self._finger_q
+
+    @finger_q.setter
+    def finger_q(self, value) -> None:
+        self._finger_q = np.asarray(value, float)
+        if self.on_fingers is not None:
+            self.on_fingers(self._finger_q)
 
     def frame(self, frame: str | None):
         frame = frame or self._ee
@@ -102,11 +118,6 @@ class RobotQueries(Dynamics):
     def bias_torques(self, q, dq) -> np.ndarray:
         self._set(q, dq)
         return self._bias()
-
-    def jacobian_and_bias(self, q, dq, frame=None):
-        f = self.frame(frame)
-        self._set(q, dq)
-        return self._jacobian(f), self._bias()
 
     def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
         self._set(q, dq)

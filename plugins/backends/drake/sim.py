@@ -16,7 +16,6 @@ import numpy as np
 from pydrake.common.value import Value
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
-from pydrake.multibody.tree import JacobianWrtVariable
 
 from framework.errors import ConfigError, UnsupportedError
 from framework.interfaces import Robot, Sim
@@ -27,8 +26,6 @@ from plugins.backends.drake.dynamics import RobotQueries
 from plugins.backends.drake.geometry import pose_from_transform
 from plugins.backends.drake.scene import SceneBodies
 from plugins.backends.drake.urdf import robot_urdf
-
-_ORIGIN = np.zeros(3)  # the Jacobian's point: the end effector's body origin
 
 
 class DrakeSim(SceneBodies, ContactQueries, PlantBuilder, DelegatedDynamics, Sim):
@@ -63,7 +60,7 @@ class DrakeSim(SceneBodies, ContactQueries, PlantBuilder, DelegatedDynamics, Sim
         self._dyn = self._true  # the Dynamics queries of the Sim: the true robot
         rng = model_error_rng(seed)
         self._kin = RobotQueries(robot, self._urdf, massless, rng, float(getattr(robot, "model_error", 0.0)))
-        self.model = DynamicsModel(self._kin, self._kin.mass_scale)
+        self.model = DynamicsModel(self._kin, self._kin.mass_scale, robot)
         self._bodies = []  # scene.SceneBody records
         self._mechs = []  # mechanism.DrakeMechanism
         self._external = []  # ExternallyAppliedSpatialForce of the next cycle
@@ -192,17 +189,15 @@ class DrakeSim(SceneBodies, ContactQueries, PlantBuilder, DelegatedDynamics, Sim
         return np.concatenate((R_WJc @ F.translational(), R_WJc @ F.rotational()))
 
     def control_inputs(self):
-        """The Jacobian from the simulation's context (its kinematics are the model's,
-        and its position kinematics are computed for the pose anyway); the bias from the
-        perturbed model."""
+        """State and E's pose from the simulation's context; the model's Jacobian and bias
+        from its compiled chain model (``framework.control.chain``, one call)."""
         self._ensure_built()
         ctx = self._ctx
         x = ctx.get_discrete_state_vector().value()
         q, dq = x[self._arm_q], x[self._arm_v]
         pose = pose_from_transform(self._plant.EvalBodyPoseInWorld(ctx, self._ee_body))
-        J = self._plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._ee_frame, _ORIGIN,
-                                                    self._W, self._W)[self._J_idx]
-        return q, dq, pose, J, self._kin.bias_torques(q, dq)
+        J, b = self.model.chain.jacobian_and_bias(q, dq)
+        return q, dq, pose, J, b
 
     def pose(self, frame: str | None = None) -> np.ndarray:
         self._ensure_built()

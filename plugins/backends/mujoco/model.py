@@ -146,7 +146,11 @@ def robot_spec(robot: Robot) -> mujoco.MjSpec:
 class RobotQueries(Dynamics):
     """Kinematic and dynamic queries of the robot alone on one compiled model, contact
     and joint limits off: arm joints in the interface; the fingers sit at ``finger_q``
-    (m) with zero velocity. Jacobians at the frame's (body's) origin, linear rows first."""
+    (m) with zero velocity. Jacobians at the frame's (body's) origin, linear rows first.
+    ``link_names``: the robot's non-root links in body order (the order of ``mass_scale``)."""
+
+    #: called with the new finger opening when ``finger_q`` is set (the chain model follows)
+    on_fingers = None
 
     def __init__(self, robot: Robot, rng: np.random.Generator | None = None):
         spec = robot_spec(robot)
@@ -159,7 +163,7 @@ class RobotQueries(Dynamics):
         self.arm_q = as_slice([m.jnt_qposadr[j] for j in jid])
         self.arm_v = as_slice([m.jnt_dofadr[j] for j in jid])
         self.finger_qadr = np.array([m.jnt_qposadr[j] for j in fid], dtype=int)
-        self.finger_q = np.zeros(len(fid))
+        self._finger_q = np.zeros(len(fid))
         self._frames = dict(robot.frames)
         self._ee = robot.ee_frame
         self._body = {}
@@ -171,6 +175,7 @@ class RobotQueries(Dynamics):
         # one factor for the mass and the inertia of each non-root link (massless ones keep
         # 1), drawn in link order like the pybullet backend, so every engine gives the same model
         links = range(2, m.nbody)  # 0 is the world, 1 the robot's root link
+        self.link_names = [m.body(b).name for b in links]
         self.mass_scale = np.ones(m.nbody - 2)
         if rng is not None:
             err = float(getattr(robot, "model_error", 0.0))
@@ -180,6 +185,17 @@ class RobotQueries(Dynamics):
                 s = self.mass_scale[i] = mass_factor(rng, err)
                 m.body_mass[b] *= s
                 m.body_inertia[b] *= s
+
+    @property
+    def finger_q(self) -> np.ndarray:
+        """Finger joint positions (m) the queries hold the fingers at."""
+        return self._finger_q
+
+    @finger_q.setter
+    def finger_q(self, value) -> None:
+        self._finger_q = np.asarray(value, float)
+        if self.on_fingers is not None:
+            self.on_fingers(self._finger_q)
 
     def body(self, frame: str | None) -> int:
         frame = frame or self._ee
@@ -231,18 +247,6 @@ class RobotQueries(Dynamics):
         mujoco.mj_fwdPosition(self.m, self.d)
         mujoco.mj_fwdVelocity(self.m, self.d)
         return self.d.qfrc_bias[self.arm_v].copy()
-
-    def jacobian_and_bias(self, q, dq, frame=None):
-        """(J (6, dof), b (dof,)) at (q, dq): the two model queries of a torque controller,
-        through only the stages they need (kinematics, com frames and velocities, RNE)."""
-        b = self.body(frame)
-        self._set(q, dq)
-        m, d = self.m, self.d
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
-        mujoco.mj_comVel(m, d)
-        mujoco.mj_rne(m, d, 0, self._rne)
-        return self._jacobian(b), self._rne[self.arm_v].copy()
 
     def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
         self._set(q, dq)

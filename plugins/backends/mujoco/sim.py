@@ -60,7 +60,7 @@ class MuJoCoSim(SceneBodies, DelegatedDynamics, Sim):
         self._true = RobotQueries(robot)
         self._dyn = self._true  # the Dynamics queries of the Sim: the true robot
         self._kin = RobotQueries(robot, model_error_rng(seed))
-        self.model = DynamicsModel(self._kin, self._kin.mass_scale)
+        self.model = DynamicsModel(self._kin, self._kin.mass_scale, robot)
         self._spec = self._world_spec(backend, robot)
         self.m = self.d = None
         self._dirty = True
@@ -251,47 +251,32 @@ class MuJoCoSim(SceneBodies, DelegatedDynamics, Sim):
 
     # -- sensing -------------------------------------------------------------------------
     def control_inputs(self):
-        """(q, dq, pose of E, model J at E, model bias), new arrays each call. The model's
-        queries run here directly on its MjModel (the stages of
-        ``RobotQueries.jacobian_and_bias``: kinematics, com frames and velocities, RNE;
-        the same calls in the same order, so the same numbers) through views made once
-        per build (``_control_views``): ~4 µs a cycle instead of ~9.5 (Franka, measured)."""
+        """(q, dq, pose of E, model J at E, model bias), new arrays each call: the state
+        and E's pose through views of the world's MjData made once per build
+        (``_control_views``), J and the bias from the model's compiled chain model
+        (``framework.control.chain``, one call)."""
         if self._dirty:
             self._ensure_built()
         c = self._ci
         if c is None:
             c = self._ci = self._control_views()
-        q, dq, xpos, xquat, km, kd, kq, kv, ee, jp, jr, jac, rne, bias = c
-        kq[:] = q
-        kv[:] = dq
-        mujoco.mj_kinematics(km, kd)
-        mujoco.mj_comPos(km, kd)
-        mujoco.mj_comVel(km, kd)
-        mujoco.mj_rne(km, kd, 0, rne)
-        mujoco.mj_jacBody(km, kd, jp, jr, ee)
+        qv, dqv, xpos, xquat = c
+        q, dq = qv.copy(), dqv.copy()
         pose = np.empty(7)
         pose[:3] = xpos
         pose[3:6] = xquat[1:]
         pose[6] = xquat[0]
-        return kq.copy(), kv.copy(), pose, jac.copy(), bias.copy()
+        J, b = self.model.chain.jacobian_and_bias(q, dq)
+        return q, dq, pose, J, b
 
     def _control_views(self) -> tuple:
-        """For ``control_inputs``, made after each build and when the fingers move: views
-        of the world's arm qpos/qvel and E's position and quaternion; the model's MjModel,
-        MjData, views of its arm qpos/qvel (its other positions set as ``RobotQueries``
-        sets them: the fingers at ``finger_q``; the other velocities zero), E's body id,
-        and the Jacobian and bias outputs (``jac`` views the arm's columns)."""
-        d, kin = self.d, self._kin
-        km, kd = kin.m, kin.d
-        kd.qpos[kin.finger_qadr] = kin.finger_q
-        kd.qvel[:] = 0.0
-        views = (d.qpos[self._arm_q], d.qvel[self._arm_v], kd.qpos[kin.arm_q], kd.qvel[kin.arm_v])
-        if not all(isinstance(v, slice) for v in (self._arm_q, self._arm_v, kin.arm_q, kin.arm_v)):
+        """For ``control_inputs``, made after each build: views of the world's arm
+        qpos/qvel and of E's position and quaternion."""
+        d = self.d
+        if not all(isinstance(v, slice) for v in (self._arm_q, self._arm_v)):
             raise ConfigError("mujoco: the robot's arm joints must have consecutive qpos/qvel addresses")
-        jac, rne = np.zeros((6, km.nv)), np.zeros(km.nv)
         b = self._ee_body
-        return (views[0], views[1], d.xpos[b], d.xquat[b], km, kd, views[2], views[3], kin.body(None),
-                jac[:3], jac[3:], jac[:, kin.arm_v], rne, rne[kin.arm_v])
+        return d.qpos[self._arm_q], d.qvel[self._arm_v], d.xpos[b], d.xquat[b]
 
     def ft_wrench(self) -> np.ndarray:
         """MuJoCo's force and torque sensors at a site on the ``ft_joint``'s child link

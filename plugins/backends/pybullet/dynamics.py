@@ -33,7 +33,11 @@ def _load_robot(client, robot, collisions: bool = True) -> tuple[int, dict[str, 
 
 class RobotQueries(Dynamics):
     """Kinematic and dynamic queries of one robot in one client (arm joints only in the
-    interface; the fingers are held at their current opening inside)."""
+    interface; the fingers are held at their current opening inside). ``link_names``:
+    the links by pybullet index (the order of the Sim's ``mass_scale``)."""
+
+    #: called with the new finger opening when ``finger_q`` is set (the chain model follows)
+    on_fingers = None
 
     def __init__(self, client, body, arm_idx, finger_idx, movable_idx, links, frames, ee_frame):
         self._c = client
@@ -47,6 +51,7 @@ class RobotQueries(Dynamics):
         self._finger_cols = [self._movable.index(j) for j in self._fingers]
         self._n = len(self._movable)
         self._links = links
+        self.link_names = sorted(links, key=links.get)
         self._frames = frames
         self._ee = ee_frame
         self._zeros = [0.0] * self._n
@@ -78,24 +83,8 @@ class RobotQueries(Dynamics):
             for c, x in zip(self._finger_cols, self._finger_q.tolist()):
                 tail[c - self._dof] = x
         self._q_tail, self._v_tail = tail, [0.0] * (self._n - self._dof)
-
-    def jacobian_and_bias(self, q: list, dq: list, link: int):
-        """(J (6, dof), b (dof,)) at the arm state (q, dq) given as lists: the two model
-        queries a torque controller makes every cycle, through pybullet's raw functions
-        (the client wrapper's attribute lookup costs more than the query itself) with the
-        least conversion between them (J is a column slice where the arm comes first)."""
-        cid = self._cid
-        if self._arm_first:
-            qf, vf = q + self._q_tail, dq + self._v_tail
-        else:
-            qf, vf = self._full(q), self._full_vel(dq)
-        off = self._com_to_frame[link]
-        lin, ang = p.calculateJacobian(self._body, link, list(off[0]) if off else [0.0, 0.0, 0.0],
-                                       qf, self._zeros, self._zeros, physicsClientId=cid)
-        b = p.calculateInverseDynamics(self._body, qf, vf, self._zeros, physicsClientId=cid)
-        if self._arm_first:
-            return np.array(lin + ang)[:, :self._dof], np.array(b[:self._dof])
-        return np.array(lin + ang)[:, self._arm_cols], np.array(b)[self._arm_cols]
+        if self.on_fingers is not None:
+            self.on_fingers(self._finger_q)
 
     def link_index(self, frame: str | None) -> int:
         frame = frame or self._ee
@@ -147,8 +136,7 @@ class RobotQueries(Dynamics):
         return M[np.ix_(self._arm_cols, self._arm_cols)]
 
     def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
-        # called per sample by the sensor models: the raw function, the vectors built as in
-        # jacobian_and_bias
+        # the raw function (the client wrapper's attribute lookup costs more than the query)
         if self._arm_first:
             tau = p.calculateInverseDynamics(self._body, list(map(float, q)) + self._q_tail,
                                              list(map(float, dq)) + self._v_tail, list(map(float, ddq)) + self._v_tail,

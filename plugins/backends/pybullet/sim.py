@@ -70,7 +70,7 @@ class PyBulletSim(SceneBodies, ArticulatedBodies, DelegatedDynamics, Sim):
         self._dyn = self._true  # the Dynamics queries of the Sim: the true robot
         self._ee = self._true.link_index(None)
         self._ee_off = self._true._com_to_frame[self._ee]
-        self.model = DynamicsModel(self._kin, self._perturb_model(mbody, seed))
+        self.model = DynamicsModel(self._kin, self._perturb_model(mbody, seed), robot)
 
         keep = {links[n] for n in getattr(robot, "contact_links", links)}
         for j in self._robot_links:
@@ -168,8 +168,9 @@ class PyBulletSim(SceneBodies, ArticulatedBodies, DelegatedDynamics, Sim):
         else:
             pos, orn = p.multiplyTransforms(ls[0], ls[1], off[0], off[1], physicsClientId=cid)
             pose = np.array(pos + orn)
-        J, b = self._kin.jacobian_and_bias(q, dq, self._ee)
-        return np.array(q), np.array(dq), pose, J, b
+        q, dq = np.array(q), np.array(dq)
+        J, b = self.model.chain.jacobian_and_bias(q, dq)  # the model's, compiled (framework.control.chain)
+        return q, dq, pose, J, b
 
     def ft_wrench(self) -> np.ndarray:
         """After the last step; pybullet reports it in the joint's (child link's) frame."""
