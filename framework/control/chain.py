@@ -377,7 +377,7 @@ class _Urdf:
             R, p = _origin(j)
             ax = j.find("axis")
             axis = np.array([float(x) for x in (ax.get("xyz") if ax is not None else "1 0 0").split()])
-            axis = axis / np.linalg.norm(axis)
+            axis = axis / max(np.linalg.norm(axis), 1e-300)  # fixed joints may give none
             rec = (j.find("parent").get("link"), j.get("type"), R, p, axis, j.get("name"))
             self.joints[j.find("child").get("link")] = rec
             self.by_name[j.get("name")] = j.find("child").get("link")
