@@ -50,7 +50,8 @@ class DynamicsModel(DelegatedDynamics):
     (``link_names``: the links of ``mass_scale``, in order; ``finger_q``: the finger
     opening it holds, which the chain follows: ``engine.on_fingers``). Both agree to
     rounding (tests/test_chain.py); the Sims' ``control_inputs`` take J and the bias
-    from ``chain``."""
+    from ``chain``. ``fk`` stays the engine's: its quaternion has the engine's sign, as
+    the Sim's own ``fk`` and ``pose`` (the chain's is one of the two signs)."""
 
     def __init__(self, engine, mass_scale: np.ndarray, robot):
         self.engine = engine
@@ -64,6 +65,9 @@ class DynamicsModel(DelegatedDynamics):
                                             ee_frame=robot.ee_frame, mass_scale=dict(zip(names, mass_scale)),
                                             frozen=dict(zip(fingers, np.asarray(engine.finger_q, float))))
         engine.on_fingers = lambda value: self.chain.set_frozen(dict(zip(fingers, np.asarray(value, float))))
+
+    def fk(self, q, frame=None):
+        return self.engine.fk(q, frame)
 
 
 def model_error_rng(seed: int) -> np.random.Generator:
