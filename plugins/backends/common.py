@@ -40,6 +40,29 @@ class DelegatedDynamics(Dynamics):
         return self._dyn.inverse_dynamics_batch(q, dq, ddq)
 
 
+class HeldFingers:
+    """``finger_q``: the finger joint positions (m) an engine's robot-only query object
+    holds the fingers at. Setting it calls ``_fingers_moved`` (the engine's own update)
+    and then ``on_fingers`` (the chain model of ``DynamicsModel`` follows)."""
+
+    on_fingers = None
+    _finger_q = np.zeros(0)
+
+    @property
+    def finger_q(self) -> np.ndarray:
+        return self._finger_q
+
+    @finger_q.setter
+    def finger_q(self, value) -> None:
+        self._finger_q = np.asarray(value, float)
+        self._fingers_moved()
+        if self.on_fingers is not None:
+            self.on_fingers(self._finger_q)
+
+    def _fingers_moved(self) -> None:
+        """After ``finger_q`` changed; default: nothing."""
+
+
 class DynamicsModel(DelegatedDynamics):
     """The robot model used for estimation and control (``Sim.model``): the robot's
     kinematics with link masses and inertias perturbed. Arm joints only, base frame.

@@ -10,18 +10,15 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces, SpatialInertia
 
 from framework.interfaces import Dynamics, Robot
-from plugins.backends.common import as_slice, mass_factor
+from plugins.backends.common import HeldFingers, as_slice, mass_factor
 from plugins.backends.drake.geometry import pose_from_transform
 from plugins.backends.drake.urdf import add_robot
 
 
-class RobotQueries(Dynamics):
+class RobotQueries(HeldFingers, Dynamics):
     """Kinematic and dynamic queries of the robot alone (no scene) on a continuous plant:
     arm joints in the interface; the fingers sit at ``finger_q`` (m) with zero velocity.
     ``link_names``: the non-root links in plant order (the order of ``mass_scale``)."""
-
-    #: called with the new finger opening when ``finger_q`` is set (the chain model follows)
-    on_fingers = None
 
     def __init__(self, robot: Robot, urdf: str, massless=(), mass_scale_rng: np.random.Generator | None = None,
                  model_error: float = 0.0):
@@ -56,17 +53,6 @@ class RobotQueries(Dynamics):
                 self.mass_scale[i] = s
                 body.SetSpatialInertiaInBodyFrame(self.ctx, SpatialInertia(M.get_mass() * s, M.get_com(),
                                                                             M.get_unit_inertia()))
-
-    @property
-    def finger_q(self) -> np.ndarray:
-        """Finger joint positions (m) the queries hold the fingers at."""
-        return self._finger_q
-
-    @finger_q.setter
-    def finger_q(self, value) -> None:
-        self._finger_q = np.asarray(value, float)
-        if self.on_fingers is not None:
-            self.on_fingers(self._finger_q)
 
     def frame(self, frame: str | None):
         frame = frame or self._ee

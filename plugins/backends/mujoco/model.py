@@ -31,7 +31,7 @@ import numpy as np
 from framework import registry
 from framework.errors import ConfigError
 from framework.interfaces import Dynamics, Robot
-from plugins.backends.common import as_slice, mass_factor
+from plugins.backends.common import HeldFingers, as_slice, mass_factor
 
 #: collision bits: a collides with b where (contype_a & conaffinity_b) or (contype_b & conaffinity_a)
 ROBOT_BITS = (1, 2)  # robot links: touch scene bodies, never each other
@@ -143,14 +143,11 @@ def robot_spec(robot: Robot) -> mujoco.MjSpec:
     return spec
 
 
-class RobotQueries(Dynamics):
+class RobotQueries(HeldFingers, Dynamics):
     """Kinematic and dynamic queries of the robot alone on one compiled model, contact
     and joint limits off: arm joints in the interface; the fingers sit at ``finger_q``
     (m) with zero velocity. Jacobians at the frame's (body's) origin, linear rows first.
     ``link_names``: the robot's non-root links in body order (the order of ``mass_scale``)."""
-
-    #: called with the new finger opening when ``finger_q`` is set (the chain model follows)
-    on_fingers = None
 
     def __init__(self, robot: Robot, rng: np.random.Generator | None = None):
         spec = robot_spec(robot)
@@ -185,17 +182,6 @@ class RobotQueries(Dynamics):
                 s = self.mass_scale[i] = mass_factor(rng, err)
                 m.body_mass[b] *= s
                 m.body_inertia[b] *= s
-
-    @property
-    def finger_q(self) -> np.ndarray:
-        """Finger joint positions (m) the queries hold the fingers at."""
-        return self._finger_q
-
-    @finger_q.setter
-    def finger_q(self, value) -> None:
-        self._finger_q = np.asarray(value, float)
-        if self.on_fingers is not None:
-            self.on_fingers(self._finger_q)
 
     def body(self, frame: str | None) -> int:
         frame = frame or self._ee

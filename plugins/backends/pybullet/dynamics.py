@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from framework.interfaces import Dynamics
+from plugins.backends.common import HeldFingers
 from plugins.backends.pybullet.client import p
 
 
@@ -31,13 +32,10 @@ def _load_robot(client, robot, collisions: bool = True) -> tuple[int, dict[str, 
     return body, joints, links
 
 
-class RobotQueries(Dynamics):
+class RobotQueries(HeldFingers, Dynamics):
     """Kinematic and dynamic queries of one robot in one client (arm joints only in the
     interface; the fingers are held at their current opening inside). ``link_names``:
     the links by pybullet index (the order of the Sim's ``mass_scale``)."""
-
-    #: called with the new finger opening when ``finger_q`` is set (the chain model follows)
-    on_fingers = None
 
     def __init__(self, client, body, arm_idx, finger_idx, movable_idx, links, frames, ee_frame):
         self._c = client
@@ -70,21 +68,13 @@ class RobotQueries(Dynamics):
             ident = np.allclose(inv[0], 0) and np.allclose(inv[1], (0, 0, 0, 1))
             self._com_to_frame[j] = None if ident else (tuple(inv[0]), tuple(inv[1]))
 
-    @property
-    def finger_q(self) -> np.ndarray:
-        """Finger joint positions (m) the queries hold the fingers at."""
-        return self._finger_q
-
-    @finger_q.setter
-    def finger_q(self, value) -> None:
-        self._finger_q = np.asarray(value, float)
+    def _fingers_moved(self) -> None:
+        # the per-cycle queries' full joint vectors: arm values + this fixed tail
         tail = [0.0] * (self._n - self._dof)
         if self._arm_first:
             for c, x in zip(self._finger_cols, self._finger_q.tolist()):
                 tail[c - self._dof] = x
         self._q_tail, self._v_tail = tail, [0.0] * (self._n - self._dof)
-        if self.on_fingers is not None:
-            self.on_fingers(self._finger_q)
 
     def link_index(self, frame: str | None) -> int:
         frame = frame or self._ee
