@@ -36,7 +36,6 @@ import numpy as np
 from numba import njit
 
 from framework.errors import ConfigError
-from framework.geometry import matrix_to_quat
 from framework.interfaces import Dynamics
 
 #: gravity in B, m/s^2 (the engines' setting)
@@ -262,28 +261,54 @@ def _unpack(fb, ib):
 
 
 @njit(cache=True)
-def jacobian_and_bias(q, dq, fb, ib, J, b):
-    """The controller's model queries of one cycle on the packed model (``pack``): J (6,
-    n) at its frame and the bias torques C(q, dq) dq + g(q) (n,) into ``J`` and ``b``."""
+def _pose(Rf, pf, pose):
+    """pose (7,) = (pf, the quaternion (x, y, z, w) of Rf with w >= 0, Drake's sign)."""
+    t = Rf[0, 0] + Rf[1, 1] + Rf[2, 2]
+    if t > 0.0:
+        s = 2.0 * math.sqrt(1.0 + t)
+        w, x, y, z = 0.25 * s, (Rf[2, 1] - Rf[1, 2]) / s, (Rf[0, 2] - Rf[2, 0]) / s, (Rf[1, 0] - Rf[0, 1]) / s
+    elif Rf[0, 0] > Rf[1, 1] and Rf[0, 0] > Rf[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + Rf[0, 0] - Rf[1, 1] - Rf[2, 2])
+        w, x, y, z = (Rf[2, 1] - Rf[1, 2]) / s, 0.25 * s, (Rf[0, 1] + Rf[1, 0]) / s, (Rf[0, 2] + Rf[2, 0]) / s
+    elif Rf[1, 1] > Rf[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + Rf[1, 1] - Rf[0, 0] - Rf[2, 2])
+        w, x, y, z = (Rf[0, 2] - Rf[2, 0]) / s, (Rf[0, 1] + Rf[1, 0]) / s, 0.25 * s, (Rf[1, 2] + Rf[2, 1]) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + Rf[2, 2] - Rf[0, 0] - Rf[1, 1])
+        w, x, y, z = (Rf[1, 0] - Rf[0, 1]) / s, (Rf[0, 2] + Rf[2, 0]) / s, (Rf[1, 2] + Rf[2, 1]) / s, 0.25 * s
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    nrm = math.sqrt(w * w + x * x + y * y + z * z)
+    pose[0], pose[1], pose[2] = pf[0], pf[1], pf[2]
+    pose[3], pose[4], pose[5], pose[6] = x / nrm, y / nrm, z / nrm, w / nrm
+
+
+@njit(cache=True)
+def jacobian_and_bias(q, dq, fb, ib, pose, J, b):
+    """The controller's model queries of one cycle on the packed model (``pack``): the
+    pose (7,) of its frame, J (6, n) there and the bias torques C(q, dq) dq + g(q) (n,)
+    into ``pose``, ``J`` and ``b``."""
     parent, jtype, XR, Xp, axis, mass, com, inertia, g, body, FR, Fp = _unpack(fb, ib)
     n = parent.shape[0]
     R, p, z, Rj, Q, W = _workspace(n)
     _kinematics(q, parent, jtype, XR, Xp, axis, R, p, z, Rj, Q)
     pf = W[0]  # the frame's origin; W is free until the RNEA
     _frame(R, p, body, FR, Fp, Rj, pf)
+    _pose(Rj, pf, pose)
     _jacobian(parent, jtype, p, z, body, pf, J)
     b[:] = 0.0  # the accelerations: none
     _rnea(dq, b, g, parent, jtype, mass, com, inertia, R, p, z, b, W)
 
 
 @njit(cache=True)
-def frame_state(q, fb, ib, body, FR, Fp, Rf, pf, J):
-    """Rotation ``Rf`` and origin ``pf`` (B) of the frame (``body``, FR, Fp) at q and its
-    Jacobian ``J`` (6, n)."""
+def frame_state(q, fb, ib, body, FR, Fp, pose, J):
+    """The pose (7,) of the frame (``body``, FR, Fp) at q and its Jacobian ``J`` (6, n)."""
     parent, jtype, XR, Xp, axis = _unpack(fb, ib)[:5]
     R, p, z, Rj, Q, W = _workspace(parent.shape[0])
     _kinematics(q, parent, jtype, XR, Xp, axis, R, p, z, Rj, Q)
-    _frame(R, p, body, FR, Fp, Rf, pf)
+    pf = W[0]
+    _frame(R, p, body, FR, Fp, Rj, pf)
+    _pose(Rj, pf, pose)
     _jacobian(parent, jtype, p, z, body, pf, J)
 
 
@@ -494,16 +519,16 @@ class ChainModel(Dynamics):
     # -- Dynamics ----------------------------------------------------------------------
     def _frame_state(self, q, frame):
         b, FR, Fp = self.frame(frame)
-        Rf, pf, J = np.empty((3, 3)), np.empty(3), np.empty((6, self.dof))
-        frame_state(np.asarray(q, float), self._fb, self._ib, b, FR, Fp, Rf, pf, J)
-        return Rf, pf, J
+        pose, J = np.empty(7), np.empty((6, self.dof))
+        frame_state(np.asarray(q, float), self._fb, self._ib, b, FR, Fp, pose, J)
+        return pose, J
 
     def fk(self, q, frame=None) -> np.ndarray:
-        Rf, pf, _ = self._frame_state(q, frame)
-        return np.concatenate((pf, matrix_to_quat(Rf)))
+        """The quaternion with w >= 0 (Drake's sign; pybullet's and MuJoCo's may be the other)."""
+        return self._frame_state(q, frame)[0]
 
     def jacobian(self, q, frame=None) -> np.ndarray:
-        return self._frame_state(q, frame)[2]
+        return self._frame_state(q, frame)[1]
 
     def mass_matrix(self, q) -> np.ndarray:
         M = np.empty((self.dof, self.dof))
@@ -528,6 +553,11 @@ class ChainModel(Dynamics):
     def jacobian_and_bias(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(J (6, dof) at the end effector, bias C(q, dq) dq + g(q) (dof,) N m), new
         arrays: the controller's two model queries of one cycle, one compiled call."""
-        J, b = np.empty((6, self.dof)), np.empty(self.dof)
-        jacobian_and_bias(q, dq, self._fb, self._ib, J, b)
-        return J, b
+        return self.control_queries(q, dq)[1:]
+
+    def control_queries(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(pose (7,) of the end effector as ``fk``, J (6, dof) there, bias (dof,) N m) at
+        (q, dq) (rad, rad/s; float arrays), new arrays, one compiled call."""
+        pose, J, b = np.empty(7), np.empty((6, self.dof)), np.empty(self.dof)
+        jacobian_and_bias(q, dq, self._fb, self._ib, pose, J, b)
+        return pose, J, b

@@ -189,14 +189,15 @@ class DrakeSim(SceneBodies, ContactQueries, PlantBuilder, DelegatedDynamics, Sim
         return np.concatenate((R_WJc @ F.translational(), R_WJc @ F.rotational()))
 
     def control_inputs(self):
-        """State and E's pose from the simulation's context; the model's Jacobian and bias
-        from its compiled chain model (``framework.control.chain``, one call)."""
+        """q and dq from the simulation's context; E's pose, the model's Jacobian and its
+        bias from the compiled chain model (``framework.control.chain``, one call): the
+        pose is the forward kinematics of the simulated state, exact because the model's
+        kinematics are the robot's (only its masses differ), with Drake's quaternion sign
+        (w >= 0). Asking the plant for the pose cost ~10 µs a cycle (Franka peg)."""
         self._ensure_built()
-        ctx = self._ctx
-        x = ctx.get_discrete_state_vector().value()
+        x = self._ctx.get_discrete_state_vector().value()
         q, dq = x[self._arm_q], x[self._arm_v]
-        pose = pose_from_transform(self._plant.EvalBodyPoseInWorld(ctx, self._ee_body))
-        J, b = self.model.chain.jacobian_and_bias(q, dq)
+        pose, J, b = self.model.chain.control_queries(q, dq)
         return q, dq, pose, J, b
 
     def pose(self, frame: str | None = None) -> np.ndarray:
