@@ -17,14 +17,17 @@ URDF declares massless keep their rotational inertia (as pybullet and MuJoCo do)
 SI; poses (7,) = position m + quaternion (x, y, z, w); Jacobians (6, dof) at a frame's
 origin, linear rows first, B axes, as ``Sim.control_inputs`` gives them.
 
-Why hand-written: the engines answer these queries through their Python bindings (one
-call of a few µs per query, plus the state to set), and no library on the package lists
-is callable from inside a numba-compiled loop without that per-call Python overhead; the
-controller needs J and the bias every cycle and the estimators inverse dynamics for every
-recorded sample. Written as loops over the 6-7 joints of an arm, one cycle's J and bias
-cost ~1 µs and a whole recording's inverse dynamics a fraction of a µs per sample.
-The results agree with the engines' to rounding (tests/test_chain.py: every robot,
-every engine). ``cache=True`` as in ``kernel.py``.
+Why hand-written: the engines answer these queries through their Python bindings (a
+few µs per query plus the state to set: the model's J and bias took 19 µs of a pybullet
+cycle, 42 µs on Drake, benchmarks/bench_speed.py), and no library on the package lists is
+callable from inside a numba-compiled loop: Pinocchio (``pin``) has the same algorithms
+in C++ but is reached through its Python bindings, one call per query per cycle and one
+per sample of a recording (not measured here), and would need the engines' mass factors
+and frozen fingers applied to its model all the same. Written as loops over the 6-7
+joints of an arm, one cycle's pose, J and bias are one compiled call of ~2 µs and a
+recording's inverse dynamics ~1 µs per sample. The results agree with the engines' to
+rounding (tests/test_chain.py: every robot, every engine). ``cache=True`` as in
+``kernel.py``.
 """
 from __future__ import annotations
 
