@@ -11,7 +11,8 @@ figure is the median of ``--reps`` runs, the configurations interleaved run by r
 
 Columns, per control cycle (µs; one cycle lasts 1 / the robot's control_rate):
   engine    ``sim.step`` (the engine stepping the commanded torques, all its sub-steps)
-  inputs    ``sim.control_inputs`` (state, pose, the model's Jacobian and bias)
+  inputs    ``sim.control_inputs`` (state, pose, the model's Jacobian and bias: the
+            latter from the compiled chain model, framework/control/chain.py)
   law       the controller's ``read`` + ``torque``
   sensors   the in-loop sensor reads (``ft_wrench``, ``contacts_on``)
   signals   the robot's sensor model after the run (``robot.signals``: noise, the
