@@ -10,14 +10,15 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces, SpatialInertia
 
 from framework.interfaces import Dynamics, Robot
-from plugins.backends.common import as_slice, mass_factor
+from plugins.backends.common import HeldFingers, as_slice, mass_factor
 from plugins.backends.drake.geometry import pose_from_transform
 from plugins.backends.drake.urdf import add_robot
 
 
-class RobotQueries(Dynamics):
+class RobotQueries(HeldFingers, Dynamics):
     """Kinematic and dynamic queries of the robot alone (no scene) on a continuous plant:
-    arm joints in the interface; the fingers sit at ``finger_q`` (m) with zero velocity."""
+    arm joints in the interface; the fingers sit at ``finger_q`` (m) with zero velocity.
+    ``link_names``: the non-root links in plant order (the order of ``mass_scale``)."""
 
     def __init__(self, robot: Robot, urdf: str, massless=(), mass_scale_rng: np.random.Generator | None = None,
                  model_error: float = 0.0):
@@ -30,7 +31,7 @@ class RobotQueries(Dynamics):
         self.arm_q = as_slice([joints[n].position_start() for n in robot.arm_joints])
         self.arm_v = as_slice([joints[n].velocity_start() for n in robot.arm_joints])
         self.finger_q_idx = np.array([joints[n].position_start() for n in robot.finger_joints], dtype=int)
-        self.finger_q = np.zeros(len(robot.finger_joints))
+        self._finger_q = np.zeros(len(robot.finger_joints))
         self.nq, self.nv = plant.num_positions(), plant.num_velocities()
         self._frames = dict(robot.frames)
         self._ee = robot.ee_frame
@@ -41,6 +42,7 @@ class RobotQueries(Dynamics):
         # one factor for the mass and the inertia of each non-root link (massless ones keep
         # 1), drawn in link order like the pybullet backend, so both give the same model
         bodies = [plant.get_body(b) for b in plant.GetBodyIndices(self.instance)]
+        self.link_names = [b.name() for b in bodies[1:]]
         self.mass_scale = np.ones(len(bodies) - 1)
         if mass_scale_rng is not None:
             for i, body in enumerate(bodies[1:]):
@@ -102,11 +104,6 @@ class RobotQueries(Dynamics):
     def bias_torques(self, q, dq) -> np.ndarray:
         self._set(q, dq)
         return self._bias()
-
-    def jacobian_and_bias(self, q, dq, frame=None):
-        f = self.frame(frame)
-        self._set(q, dq)
-        return self._jacobian(f), self._bias()
 
     def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
         self._set(q, dq)

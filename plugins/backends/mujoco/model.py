@@ -31,7 +31,7 @@ import numpy as np
 from framework import registry
 from framework.errors import ConfigError
 from framework.interfaces import Dynamics, Robot
-from plugins.backends.common import as_slice, mass_factor
+from plugins.backends.common import HeldFingers, as_slice, mass_factor
 
 #: collision bits: a collides with b where (contype_a & conaffinity_b) or (contype_b & conaffinity_a)
 ROBOT_BITS = (1, 2)  # robot links: touch scene bodies, never each other
@@ -143,10 +143,11 @@ def robot_spec(robot: Robot) -> mujoco.MjSpec:
     return spec
 
 
-class RobotQueries(Dynamics):
+class RobotQueries(HeldFingers, Dynamics):
     """Kinematic and dynamic queries of the robot alone on one compiled model, contact
     and joint limits off: arm joints in the interface; the fingers sit at ``finger_q``
-    (m) with zero velocity. Jacobians at the frame's (body's) origin, linear rows first."""
+    (m) with zero velocity. Jacobians at the frame's (body's) origin, linear rows first.
+    ``link_names``: the robot's non-root links in body order (the order of ``mass_scale``)."""
 
     def __init__(self, robot: Robot, rng: np.random.Generator | None = None):
         spec = robot_spec(robot)
@@ -159,7 +160,7 @@ class RobotQueries(Dynamics):
         self.arm_q = as_slice([m.jnt_qposadr[j] for j in jid])
         self.arm_v = as_slice([m.jnt_dofadr[j] for j in jid])
         self.finger_qadr = np.array([m.jnt_qposadr[j] for j in fid], dtype=int)
-        self.finger_q = np.zeros(len(fid))
+        self._finger_q = np.zeros(len(fid))
         self._frames = dict(robot.frames)
         self._ee = robot.ee_frame
         self._body = {}
@@ -171,6 +172,7 @@ class RobotQueries(Dynamics):
         # one factor for the mass and the inertia of each non-root link (massless ones keep
         # 1), drawn in link order like the pybullet backend, so every engine gives the same model
         links = range(2, m.nbody)  # 0 is the world, 1 the robot's root link
+        self.link_names = [m.body(b).name for b in links]
         self.mass_scale = np.ones(m.nbody - 2)
         if rng is not None:
             err = float(getattr(robot, "model_error", 0.0))
@@ -231,18 +233,6 @@ class RobotQueries(Dynamics):
         mujoco.mj_fwdPosition(self.m, self.d)
         mujoco.mj_fwdVelocity(self.m, self.d)
         return self.d.qfrc_bias[self.arm_v].copy()
-
-    def jacobian_and_bias(self, q, dq, frame=None):
-        """(J (6, dof), b (dof,)) at (q, dq): the two model queries of a torque controller,
-        through only the stages they need (kinematics, com frames and velocities, RNE)."""
-        b = self.body(frame)
-        self._set(q, dq)
-        m, d = self.m, self.d
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
-        mujoco.mj_comVel(m, d)
-        mujoco.mj_rne(m, d, 0, self._rne)
-        return self._jacobian(b), self._rne[self.arm_v].copy()
 
     def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
         self._set(q, dq)
