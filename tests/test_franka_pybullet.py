@@ -3,7 +3,10 @@ parameter validation."""
 import numpy as np
 import pytest
 
+from framework.control import CartesianImpedance, Skill, Target, rollout, solve_ik
 from framework.errors import ConfigError, UnsupportedError
+from framework.geometry import Q_DOWN, quat_to_matrix
+from framework.scene import Box
 from framework.testing_sim import check_backend, check_external_force, check_grasp, check_robot
 from plugins.backends.pybullet import PyBulletBackend, PyBulletSim
 from plugins.robots.franka import Franka
@@ -71,3 +74,51 @@ def test_backend_checks_catch_a_broken_sim():
 def test_invalid_params_rejected(cls, kw):
     with pytest.raises(ConfigError, match=list(kw)[0]):
         cls(**kw).validate()
+
+
+class _Press(Skill):
+    """From t = 0 lowers the set-point from ``start`` by ``depth`` (m) in 0.3 s, then
+    holds it; ``n`` cycles in all."""
+
+    phases: list = []
+
+    def __init__(self, start, depth, n):
+        self.start, self.depth, self.n = np.asarray(start, float), depth, n
+        self.target = Target(self.start[:3].copy(), self.start[3:])
+
+    def command(self, k, t, state):
+        if k >= self.n:
+            return None
+        self.target.position = self.start[:3] - np.array([0.0, 0.0, self.depth * min(1.0, max(0.0, t) / 0.3)])
+        return self.target
+
+
+def test_grasp_holds_a_pressed_peg_within_0_05_mm():
+    """The peg of the peg task (8 mm x 50 mm steel, 40 mm out of the hand), pressed onto a
+    plate with 15 N: after every step its origin stays within 0.05 mm of where the grasp
+    puts it (0.016 mm; 20 solver iterations with the non-contact ERP 0.2 left it 0.20 mm off)."""
+    robot = Franka()
+    with PyBulletBackend().create(robot) as sim:
+        q0 = solve_ik(sim.model, np.concatenate((sim.model.fk(np.asarray(robot.home))[:3], Q_DOWN)),
+                      np.asarray(robot.home), np.asarray(robot.home))
+        sim.reset(q0)
+        E0 = sim.pose()
+        at = np.array([0.0, 0.0, 0.015, 0.0, 0.0, 0.0, 1.0])  # peg centre 15 mm down z_E, tip 40 mm
+        sim.set_gripper(0.008)
+        peg = sim.add_cylinder(0.004, 0.05, mass=7900 * np.pi * 0.004 ** 2 * 0.05, friction=1.0)
+        sim.attach_to_ee(peg, tuple(at))
+        sim.add_body([Box((0.05, 0.05, 0.005))], (E0[0], E0[1], E0[2] - 0.040 - 0.0005 - 0.005, 0, 0, 0, 1))
+        offsets = []
+        step = sim.step
+
+        def step_and_measure(tau):
+            step(tau)
+            E = sim.pose()
+            want = E[:3] + quat_to_matrix(E[3:]) @ at[:3]
+            offsets.append(np.linalg.norm(sim.body_pose(peg)[:3] - want))
+
+        sim.step = step_and_measure
+        depth = 0.0005 + 15.0 / robot.cart_stiffness_trans
+        rollout(sim, robot, CartesianImpedance(robot, sim.model, q0), _Press(E0, depth, 700), settle_time=0.0)
+        assert sim.contact_force(peg) > 5.0  # pressed
+        assert max(offsets) < 0.05e-3, f"grasped peg {max(offsets) * 1e3:.3f} mm from its grasp pose"

@@ -3,6 +3,21 @@ the grasp (a fixed constraint to a robot link) and contact queries. A mixin of
 ``PyBulletSim``, which holds the client ``_c``, the robot ``body`` and its links.
 
 Friction: pybullet multiplies the coefficients of two touching bodies.
+
+The grasp's accuracy: the fixed constraint is one more row set of the sequential-impulse
+solve, so the held body sits where the solver's last iteration leaves it, not exactly
+where the grasp puts it. Measured on the Franka's peg trial (outcome success, seed 1;
+offset of the peg's origin from the commanded pose after every step, median / max, and
+CPU per trial): 20 iterations and the solver's non-contact ERP 0.2 (before) 0.094 / 0.28
+mm, tilt 5.7 / 15 mrad; 100 iterations 0.019 / 0.043 mm at +50 % CPU; ERP 1 with 20,
+30, 40, 50 iterations 0.115, 0.075, 0.059, 0.046 mm max (CPU -8 %, -5 %, +2 %, +11 %).
+The constraint's own ``erp`` (changeConstraint) is not used by pybullet's multibody
+solver (no effect); more non-contact inner iterations, warm starting and the residual
+threshold have none either; the Dantzig MLCP solver holds it exactly but ignores every
+contact's compliance (``contact_stiffness``: a soft obstruction turns rigid). So a grasp
+sets ``GRASP_ERP`` and at least ``GRASP_SOLVER_ITERATIONS`` for the rest of the scene:
+a weld is rigid, so its error is corrected in full at the next step, and the solve
+iterates until the error is within 0.05 mm (0.046 mm max, 0.008 mm median).
 """
 from __future__ import annotations
 
@@ -13,6 +28,12 @@ import numpy as np
 from framework.scene import IDENTITY_POSE, Box, Capsule, ConvexHull, Cylinder
 from plugins.backends.pybullet.client import p
 from plugins.backends.pybullet.shapes import MAX_COMPOUND, compound, shape_arrays
+
+#: the solver settings of a scene with a grasp (see the module docstring): the share of a
+#: non-contact constraint's error (welds, joint limits) corrected per step, and the
+#: least constraint-solver iterations
+GRASP_ERP = 1.0
+GRASP_SOLVER_ITERATIONS = 50
 
 
 class SceneBodies:
@@ -88,8 +109,12 @@ class SceneBodies:
         """A fixed constraint (at most 1e4 N) from the link to the body's base; the base
         stops colliding with the robot. A robot with tactile ``pads`` keeps them touching
         the body and closes its fingers on it with its grasp force, so that the pads'
-        contacts carry the grip. Returns the constraint id."""
+        contacts carry the grip. From here on the scene's solver runs with ``GRASP_ERP``
+        and at least ``GRASP_SOLVER_ITERATIONS`` (the held body within 0.05 mm of where
+        the grasp puts it). Returns the constraint id."""
         c = self._c
+        c.setPhysicsEngineParameter(erp=GRASP_ERP)
+        self.raise_solver_iterations(GRASP_SOLVER_ITERATIONS)
         link = self._ee if frame is None else self._true.link_index(frame)
         ls = c.getLinkState(self.body, link, computeForwardKinematics=True)
         if pose_E_body is None:
