@@ -279,7 +279,12 @@ class _DoorSkill(Skill):
     own path. Every cycle the mechanism's torque acts on the hinge. The pull ends when
     the door angle the robot estimates reaches ``open_angle``, on a stall or a timeout;
     ``hold_time`` of hold follows. ``watch`` = (locked: watch hook-handle contact, the
-    attached hook body or None, the post or None) for the onset."""
+    attached hook body or None, the post or None) for the onset.
+
+    Per cycle the skill works on Python floats (the set-point, the believed centre and
+    the hook's yaw) and writes them into its one Target's arrays, the same operations in
+    the same order as numpy's (the trials stay bit-identical): the set-point reacts to
+    the hook's path every cycle, so there is nothing to precompute but its constants."""
 
     def __init__(self, task: "DoorTask", ctl, sim, mech, door, P0, c_b, r_perceived, q_BE0, watch):
         self.task, self.ctl, self.sim, self.mech, self.door, self.q_BE0 = task, ctl, sim, mech, door, q_BE0
@@ -288,9 +293,10 @@ class _DoorSkill(Skill):
         self.t_pull_max = 1.3 * (task.open_angle * r_perceived / task.speed) + 1.0
         self.P0, self.r_perceived = P0, r_perceived
         self.centre, self.r_est = c_b[:2].copy(), r_perceived
+        self._cx, self._cy = float(self.centre[0]), float(self.centre[1])  # the centre as floats
         self.psi0 = math.atan2(P0[1] - self.centre[1], P0[0] - self.centre[0])
         self.psi, self.rho = self.psi0, float(np.linalg.norm((P0 - c_b)[:2]))
-        self.z_sp = P0[2]
+        self.z_sp = float(P0[2])
         self.ep = task.controller == "equilibrium_point"
         self.path: list = []
         self.sigma_r = max(task.perceived_radius_std, 0.005)
@@ -301,7 +307,14 @@ class _DoorSkill(Skill):
         self.t_stop = self.n_end = self.onset = self.angle_at_onset = self.state = None
         self.pull_end = "timeout"
         self.angles = []  # door angle (rad) of every recorded cycle
-        self._target = Target(P0, q_BE0)  # one Target, its position and orientation set per cycle
+        # per-cycle constants: the set-point's step along the arc (m), the radius's largest
+        # step (m), the start orientation's components, the mechanism's operation
+        self._step, self._rho_step = task.speed * dt, 0.02 * dt
+        self._bx, self._by, self._bz, self._bw = (float(x) for x in q_BE0)
+        self._op, self._open = task.operation, task.open_angle
+        # one Target whose arrays are written in place: the start set-point until t = 0
+        sp = (self._cx + self.rho * math.cos(self.psi), self._cy + self.rho * math.sin(self.psi), self.z_sp)
+        self._target = Target(np.array(sp), np.array(q_BE0, float))
 
     @property
     def phases(self):
@@ -321,43 +334,60 @@ class _DoorSkill(Skill):
         if 0.5 * self.r_perceived < r_new < 2.0 * self.r_perceived:
             sp = self.centre + self.rho * np.array([math.cos(self.psi), math.sin(self.psi)])
             self.centre, self.r_est = c_new, r_new
+            self._cx, self._cy = float(c_new[0]), float(c_new[1])
             self.psi = math.atan2(sp[1] - self.centre[1], sp[0] - self.centre[0])
             self.rho = float(np.linalg.norm(sp - self.centre))
             self.psi0 = math.atan2(self.P0[1] - self.centre[1], self.P0[0] - self.centre[0])
 
-    def _advance(self, k, t, P):
-        task, dt = self.task, self.sim.timestep
+    def _advance(self, k, t, P, x, y) -> float:
+        """One cycle of the pull for the hook point P (pose, B; x, y its position as
+        floats): the arc's refit, the stop test, the set-point's step. Returns the door
+        angle the robot estimates from the hook (rad)."""
         if self.ep and k % 10 == 0:
             self.path.append(P[:2].copy())
         if self.ep and k % self.refit_every == 0 and len(self.path) > 5 and \
                 np.linalg.norm(self.path[-1] - self.path[0]) > 0.04:
             self._refit(P)
-        est = math.atan2(P[1] - self.centre[1], P[0] - self.centre[0]) - self.psi0
-        if est >= task.open_angle or t >= self.t_pull_max:
-            self._stop(k, t, "open" if est >= task.open_angle else "timeout")
+        est = math.atan2(y - self._cy, x - self._cx) - self.psi0
+        if est >= self._open or t >= self.t_pull_max:
+            self._stop(k, t, "open" if est >= self._open else "timeout")
         else:
-            self.psi += task.speed * dt / self.rho
-            self.rho += min(max(self.r_est - self.rho, -0.02 * dt), 0.02 * dt)
+            rho = self.rho
+            self.psi += self._step / rho
+            self.rho = rho + min(max(self.r_est - rho, -self._rho_step), self._rho_step)
+        return est
 
     def command(self, k, t, state):
         if self.n_end is not None and k >= self.n_end:
             return None
-        sim, door, mech = self.sim, self.door, self.mech
+        sim, door = self.sim, self.door
         th, om = sim.hinge_state(door)
-        if t >= 0:
-            self.angles.append(th)
-        sim.apply_hinge_torque(door, -mech.torque(th, om, self.task.operation))
+        sim.apply_hinge_torque(door, -self.mech.torque(th, om, self._op))
         self.state = state
-        P, centre = state.pose[:3], self.centre
-        if t >= 0 and self.t_stop is None:
-            self._advance(k, t, P)
-            centre = self.centre
-        sp = np.array([centre[0] + self.rho * math.cos(self.psi), centre[1] + self.rho * math.sin(self.psi), self.z_sp])
-        # the hook yaws with the door as its own path shows it (not with the set-point:
-        # against a stuck door that would twist the hook against the handle)
-        phi = math.atan2(P[1] - centre[1], P[0] - centre[0]) - self.psi0 if t >= 0 else 0.0
+        if t < 0:  # the standstill: the start set-point
+            return self._target
+        self.angles.append(th)
+        P = state.pose
+        x, y = float(P[0]), float(P[1])
         target = self._target
-        target.position, target.orientation = sp, quat_mul(quat_about_z(phi), self.q_BE0)
+        if self.t_stop is None:
+            # the hook yaws with the door as its own path shows it (not with the set-point:
+            # against a stuck door that would twist the hook against the handle)
+            phi = self._advance(k, t, P, x, y)
+            sp, rho, psi = target.position, self.rho, self.psi
+            sp[0] = self._cx + rho * math.cos(psi)
+            sp[1] = self._cy + rho * math.sin(psi)
+        else:
+            phi = math.atan2(y - self._cy, x - self._cx) - self.psi0
+        # orientation: quat_about_z(phi) * q_BE0 (framework.geometry.quat_mul's terms
+        # without its products by the zero x, y of the rotation about z)
+        s, c = math.sin(phi / 2), math.cos(phi / 2)
+        bx, by, bz, bw = self._bx, self._by, self._bz, self._bw
+        o = target.orientation
+        o[0] = c * bx - s * by
+        o[1] = c * by + s * bx
+        o[2] = c * bz + s * bw
+        o[3] = c * bw - s * bz
         return target
 
     def observe(self, k, t):
