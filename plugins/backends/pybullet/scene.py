@@ -7,14 +7,16 @@ Friction: pybullet multiplies the coefficients of two touching bodies.
 The grasp's accuracy: the fixed constraint is one more row set of the sequential-impulse
 solve, so the held body sits where the solver's last iteration leaves it, not exactly
 where the grasp puts it. Measured on the Franka's peg trial (outcome success, seed 1;
-offset of the peg's origin from the commanded pose after every step, median / max, and
-CPU per trial): 20 iterations and the solver's non-contact ERP 0.2 (before) 0.094 / 0.28
-mm, tilt 5.7 / 15 mrad; 100 iterations 0.019 / 0.043 mm at +50 % CPU; ERP 1 with 20,
-30, 40, 50 iterations 0.115, 0.075, 0.059, 0.046 mm max (CPU -8 %, -5 %, +2 %, +11 %).
+offset of the peg's origin from the commanded pose after every step, median / max; CPU
+per trial, thread time, median of 3 interleaved): 20 iterations and the solver's
+non-contact ERP 0.2 (before) 0.094 / 0.28 mm, tilt 5.7 / 15 mrad; 100 iterations 0.019 /
+0.043 mm at +57 % CPU (blocked +46 %); ERP 1 with 20, 30, 40, 50 iterations 0.115,
+0.075, 0.059, 0.046 mm max at -13 %, about -5 %, -2 %, +12 % CPU (blocked: +23 % at 50).
 The constraint's own ``erp`` (changeConstraint) is not used by pybullet's multibody
 solver (no effect); more non-contact inner iterations, warm starting and the residual
 threshold have none either; the Dantzig MLCP solver holds it exactly but ignores every
-contact's compliance (``contact_stiffness``: a soft obstruction turns rigid). So a grasp
+contact's compliance (``contact_stiffness``: the obstructed peg sinks 0.01 mm into the soft
+obstruction instead of 0.34 mm) though it runs 10 % faster. So a grasp
 sets ``GRASP_ERP`` and at least ``GRASP_SOLVER_ITERATIONS`` for the rest of the scene:
 a weld is rigid, so its error is corrected in full at the next step, and the solve
 iterates until the error is within 0.05 mm. Median / max offset (mm) before -> with them:
