@@ -422,8 +422,8 @@ class DoorTask(Task):
     #: 1: a trial whose requested outcome did not happen is labelled unachieved (was incomplete);
     #: 2: meta carries model_mass_scale like every task's (the shared controller's meta)
     #: 3: the compiled controller and pybullet's F/T and tactile reads (rounding), Drake's
-    #: F/T reading of the step just taken
-    version: ClassVar[int] = 3
+    #: F/T reading of the step just taken; 4: pybullet's grasp solver settings (held hook)
+    version: ClassVar[int] = 4
     #: every mechanism instance, by name (the door_paper analysis opens each)
     mechanisms: ClassVar[tuple[str, ...]] = tuple(MECHANISMS)
     robots: ClassVar[tuple[str, ...]] = ()  # any arm: the hook is a tool attached to its ee

@@ -230,8 +230,8 @@ class KeyTask(Task):
     #: 1: a right key fully inserted whose plug did not turn is labelled unachieved;
     #: 2: on Drake the wafers start on their rest limit (a reset before the build was dropped)
     #: 3: the compiled controller and pybullet's F/T and tactile reads (rounding), Drake's
-    #: F/T reading of the step just taken
-    version: ClassVar[int] = 3
+    #: F/T reading of the step just taken; 4: pybullet's grasp solver settings
+    version: ClassVar[int] = 4
     robots: ClassVar[tuple[str, ...]] = ()  # any robot with what `needs` lists
     needs: ClassVar[tuple[str, ...]] = ("gripper",)
     backends: ClassVar[tuple[str, ...]] = ("pybullet", "drake")

@@ -151,8 +151,8 @@ class PegTask(Task):
     plugin_name: ClassVar[str] = "peg"
     outcomes: ClassVar[tuple[str, ...]] = ("success", "no_peg", "obstructed", "blocked", "lubricated")
     #: trial cache key. 1: the compiled controller and pybullet's F/T and tactile reads
-    #: (rounding), Drake's F/T reading of the step just taken
-    version: ClassVar[int] = 1
+    #: (rounding), Drake's F/T reading of the step just taken; 2: pybullet's grasp solver settings
+    version: ClassVar[int] = 2
     robots: ClassVar[tuple[str, ...]] = ()  # any robot with what `needs` lists
     needs: ClassVar[tuple[str, ...]] = ("gripper",)
     backends: ClassVar[tuple[str, ...]] = ("pybullet", "drake", "mujoco")

@@ -228,6 +228,7 @@ class _ScrewSkill(Skill):
         if abs(self.psi - task.wrist_ccw) > 0.05:
             yield from self.regrasp(task.wrist_ccw)
         turn = 2 * math.pi * task.engaged_turns + task.tighten_overshoot + overrun
+        self.marks["turn"] = self.now  # the tightening turn starts (after any regrasp)
         yield _Seg("tighten", turn / task.tighten_speed + task.speed_ramp, self.psi, self.psi + turn,
                    self.z, z_push, psi_prof="trapezoid", z_prof="min_jerk")
         self.marks["hold"] = self.now
@@ -321,8 +322,9 @@ class ScrewTask(Task):
     #: 1: the shared controller adds the velocity feed-forward after the damping term (the
     #: trials differ from version 0 by rounding: final tip depth by about 3 micrometres)
     #: 2: the compiled controller and pybullet's F/T and tactile reads (rounding), Drake's
-    #: F/T reading of the step just taken
-    version: ClassVar[int] = 2
+    #: F/T reading of the step just taken; 3: pybullet's grasp solver settings, final_advance
+    #: from the push before the tightening turn
+    version: ClassVar[int] = 3
     outcomes: ClassVar[tuple[str, ...]] = ("success_first_turn", "success_second_turn", "no_thread", "no_screw")
     #: the wrist range, regrasp and speeds are the Panda's (joint 7 turns the screw)
     robots: ClassVar[tuple[str, ...]] = ("franka",)
@@ -547,9 +549,10 @@ class ScrewTask(Task):
         advance = None
         if skill.screw is not None:
             tip_depth = np.array(skill.tip_depth)
-            i_t = int(round(skill.marks["tighten"] / dt))
-            # depth once the drop (if any) has settled, before the tightening turn
-            before = float(np.median(tip_depth[i_t + 80:i_t + 150]))
+            i_t = int(round(skill.marks["turn"] / dt))
+            # depth once the drop (if any) has settled and the push is back after any
+            # regrasp: the last 70 ms before the tightening turn
+            before = float(np.median(tip_depth[i_t - 70:i_t]))
             advance = float(np.median(tip_depth[-100:]) - before)
         z_start = self.thread_start_depth()
         return {
@@ -563,7 +566,7 @@ class ScrewTask(Task):
             "engagement_time": None if skill.engage_t is None else float(skill.engage_t),
             "turns_to_engage": None if skill.turned_at_engage is None else float(-skill.turned_at_engage / (2 * math.pi)),
             "screw_turns": None if skill.screw is None else float(skill.screw_rot / (2 * math.pi)),
-            "final_advance": advance,  # m the screw tip went deeper from the tightening's start to the end
+            "final_advance": advance,  # m the screw tip went deeper from just before the tightening turn to the end
             "final_tip_depth": final_depth,
             "thread_start_depth": float(z_start),
             # physically in the thread: the tip ended more than a pitch below its start
