@@ -20,10 +20,11 @@ obstruction instead of 0.34 mm) though it runs 10 % faster. So a grasp
 sets ``GRASP_ERP`` and at least ``GRASP_SOLVER_ITERATIONS`` for the rest of the scene:
 a weld is rigid, so its error is corrected in full at the next step, and the solve
 iterates until the error is within 0.05 mm. Median / max offset (mm) before -> with them:
-peg success 0.094 / 0.28 -> 0.008 / 0.046, obstructed 0.007 / 0.046, blocked 0.20 / 0.27
--> 0.016 / 0.061, lubricated 0.007 / 0.034; screw success_first_turn (80 iterations
-already, tightened against the seat) 0.099 / 0.24 -> 0.021 / 0.11; Franka door (hook)
-0.001 / 0.038 -> 0.000 / 0.006.
+peg success 0.094 / 0.28 -> 0.008 / 0.046, obstructed 0.081 / 0.28 -> 0.007 / 0.046,
+blocked 0.20 / 0.27 -> 0.016 / 0.061, lubricated 0.085 / 0.25 -> 0.007 / 0.034; key
+success (60 iterations already) 0.016 / 0.022 -> 0.003 / 0.011; screw success_first_turn
+(80 iterations already, tightened against the seat) 0.099 / 0.24 -> 0.021 / 0.11; Franka
+door (hook) 0.001 / 0.038 -> 0.000 / 0.006.
 """
 from __future__ import annotations
 
