@@ -350,7 +350,8 @@ class ScrewTask(Task):
     #: 2: the compiled controller and pybullet's F/T and tactile reads (rounding), Drake's
     #: F/T reading of the step just taken
     #: 3: the bore is entered through a countersink (``countersink``); meta ``final_advance``
-    #: counts from just before the tightening turn (after the regrasps)
+    #: counts from just before the tightening turn (after the regrasps); pybullet's grasp
+    #: solver settings (non-contact ERP 1, >= 50 iterations)
     version: ClassVar[int] = 3
     outcomes: ClassVar[tuple[str, ...]] = ("success_first_turn", "success_second_turn", "no_thread", "no_screw")
     #: the wrist range, regrasp and speeds are the Panda's (joint 7 turns the screw)
@@ -595,7 +596,7 @@ class ScrewTask(Task):
             "engagement_time": None if skill.engage_t is None else float(skill.engage_t),
             "turns_to_engage": None if skill.turned_at_engage is None else float(-skill.turned_at_engage / (2 * math.pi)),
             "screw_turns": None if skill.screw is None else float(skill.screw_rot / (2 * math.pi)),
-            "final_advance": advance,  # m the screw tip went deeper from the tightening's start to the end
+            "final_advance": advance,  # m the screw tip went deeper from just before the tightening turn to the end
             "final_tip_depth": final_depth,
             "thread_start_depth": float(z_start),
             # physically in the thread: the tip ended more than a pitch below its start
