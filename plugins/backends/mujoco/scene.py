@@ -14,7 +14,12 @@ pair's mass (measured: the template press sinks 0.59 mm into a 5000 N/m pad on M
 and on pybullet, four contact points each; 1.8 mm on Drake's one-point contact). The
 contacts of movable scene bodies (free, hinged, mechanism links) are explicit pairs too,
 each at least the backend's ``min_contact_stiffness`` stiff (a shorter time constant, and
-the world's physics step shortened with it, for light parts such as a lock's wafers).
+the world's physics step shortened with it, for light parts such as a lock's wafers). A
+held body's contacts with static bodies are explicit pairs of ``min_contact_stiffness``
+N/m, critically damped for the pair's mass estimate (its link's): with MuJoCo's standard
+contact, whose response scales with the arm's effective mass, a screw held in a threaded
+hole was squeezed with single-contact forces of 1.5e3-1.4e4 N (now <= 103 N; pybullet's
+grasp: <= 74 N); the pairs are rebuilt at every grasp and release.
 """
 from __future__ import annotations
 
@@ -159,7 +164,8 @@ class SceneBodies:
         soft = {sb.name: (sb.stiffness, sb.damping or 0.0) for sb in self._bodies if sb.stiffness is not None}
         bound = compliance.light_mass_bound(self.backend.min_contact_stiffness, *self._solref, self._solimp)
         light = {n for n, mass in self._movable_masses().items() if mass < bound}
-        if not soft and not light:
+        held = {sb.name for sb in self._bodies if sb.parent is not None}  # part of a robot link (the grasp)
+        if not soft and not light and not held:
             return
         geoms = list(spec.geoms)
         for i, g in enumerate(geoms):
@@ -170,10 +176,15 @@ class SceneBodies:
             for h in geoms[i + 1:]:
                 kg, kh = soft.get(g.parent.name), soft.get(h.parent.name)
                 is_light = g.parent.name in light or h.parent.name in light
-                if (kg is None and kh is None and not is_light) or not compliance.can_collide(g, h, welds, excludes):
+                is_held = g.parent.name in held or h.parent.name in held
+                if kg is None and kh is None and not is_light and not is_held:
+                    continue
+                if not compliance.can_collide(g, h, welds, excludes):
                     continue
                 k = compliance.series(kg and kg[0], kh and kh[0])
                 c = compliance.series(kg and kg[1], kh and kh[1])
+                if k is None and is_held and not is_light:  # held on static bodies: min_contact_stiffness, critically damped
+                    k, c = self.backend.min_contact_stiffness, None
                 p = spec.add_pair(name=f"cpair{len(self._pairs)}", geomname1=g.name, geomname2=h.name)
                 mu = compliance.contact_friction(g, h)
                 p.friction, p.condim = [mu, mu, 0.005, 0.0001, 0.0001], 3 if mu > 0 else 1  # 1: frictionless
@@ -202,6 +213,7 @@ class SceneBodies:
             if k is None:
                 m.pair_solref[i], m.pair_solimp[i] = [max(tcs[j], 2.0 * m.opt.timestep), self._solref[1]], self._solimp
             else:
+                c = 2.0 * math.sqrt(k / a0[j]) if c is None else c  # critical for the pair's mass 1 / A0
                 m.pair_solref[i], m.pair_solimp[i] = compliance.direct_solref(
                     k, c, a0[j], mu, cone=cone, condim=int(m.pair_dim[i]), impratio=imp, timestep=float(m.opt.timestep))
 
