@@ -14,9 +14,10 @@ Skill
     established (commanded axial force above ``detect_force``), a sudden sinking by more
     than ``detect_drop`` pitches is the thread start found; it stops the turn. The
     Panda's wrist turns at most ``wrist_ccw - wrist_cw`` (about 310 degrees) in one go,
-    so a longer turn is a regrasp: unload, open (the grasp constraint goes), turn the
-    hand back in ``regrasp_time``, settle, close on the screw where it stands, push
-    again. The
+    so a longer turn is a regrasp: unload (the set-point returns to the hand's depth,
+    its rate not fed forward, so the hand is not driven off the thread), open (the grasp
+    constraint goes), turn the hand back in ``regrasp_time``, settle, close on the screw
+    where it stands, push again. The
     search gives up after ``max_search_turns`` revolutions. ``tighten``: a regrasp to the
     counter-clockwise end of the wrist, then a clockwise turn at ``tighten_speed`` by
     ``engaged_turns`` revolutions plus ``tighten_overshoot`` plus the angle the hand
@@ -83,23 +84,25 @@ Physics model (pybullet)
     supported: its welds are fixed when the plant is built, so the regrasp is impossible
     there (see thread.py).
 
-MuJoCo (not enabled; measured with tests/test_screw_task.py's short config, seeds 0-2)
-    With the backend's default contacts (time constant 20 ms, 1 kHz) the released
-    screw, which falls about 1 mm after a regrasp, passes through the 0.3 mm ridge and
-    is lost. With ``contact_timeconst: 0.005``, ``physics_rate: 2000`` and
-    ``native_ccd: false`` every outcome engages as on pybullet and the trial tests of
-    tests/test_screw_task.py pass: engagement within 0.02 s of pybullet's on the first turn, 0.16 s on the second,
-    final tip depth 11.97-12.00 mm (pybullet 11.96-11.98), the damaged ring never
-    reports a drop (on pybullet its rocking does), the median estimated M_z over the
-    tightening agrees (-0.01 to -0.02 N m). What differs: the screw's contacts with the
-    hole's boxes carry single-step normal forces of 3e3-1.6e5 N (pybullet at most 74 N):
-    MuJoCo's convex collision gives some pairs of the rigidly held screw and the thin
-    boxes wrong normals or depths (inverted, or radial where the overlap is axial), and
-    opposite contacts then squeeze the screw; the spikes stay with the screw's
-    cylinders made of boxes and with multiccd off. So the estimated M_z has spikes to
-    -0.3 to -11.6 N m (pybullet -0.04 to -0.31), and the seat, whose ``contact_stiffness`` MuJoCo reads as a mass-normalised reference
-    acceleration, clamps the seated head with kN. The solver converges in at most 10
-    Newton iterations (``solver_iterations`` is moot there); at most 60 contacts.
+MuJoCo (measured with tests/test_screw_task.py's short config, seeds 0-2, backend defaults)
+    The held screw is part of the hand link (no grasp offset, no yield in the grasp); its
+    contacts with the hole are explicit pairs of ``min_contact_stiffness`` (1e6 N/m),
+    critically damped, the seat's ``seat_stiffness`` is N/m as on pybullet, and the
+    released screw's contacts are as stiff (plugins/backends/mujoco/scene.py). Every
+    outcome ends as on pybullet: final tip depth 11.90-11.99 mm when engaged (pybullet
+    11.96-11.98), 10.80-10.83 mm for the damaged ring (10.87-10.92), which never reports
+    a drop (on pybullet its rocking does). Engagement within 0.02 s of pybullet's on four
+    of the six successes, 0.28 s and 0.47 s later on the other two (a contact dump of a
+    late one: the screw, tilted with the hand and unable to yield in the grasp, rests
+    with its core's lower rim on the ridge's inner edge and its shank on the opposite bore
+    wall until the turn frees it). Estimated M_z over the
+    successes' tightening: median -0.013 to -0.030 N m (pybullet -0.005 to -0.015), 1st
+    percentile -0.14 to -0.33 N m (-0.04 to -0.31). Largest sum of the screw's contact
+    normal forces in one control step 106-721 N (pybullet 36-504 N), largest single
+    contact 50-78 N. Before the held pairs (MuJoCo's standard contact, whose response
+    scales with the arm's effective mass) the held screw was squeezed with 4e3 N (1.6e5 N
+    with 5 ms contacts) and, on seed 0, a false drop ended the search after 0.1 s. CPU
+    time per trial (the thread's, median over the 12 trials): MuJoCo 2.0 s, pybullet 2.7 s.
 
 Source
     TPEM paper's screwing experiment (Franka Emika, stainless screw, counter-clockwise
@@ -139,15 +142,16 @@ class _Seg:
     """One piece of the set-point plan: hand angle psi (rad about z_S) and tip depth z
     (m along z_S) move from their start to their end values in T seconds."""
 
-    __slots__ = ("name", "T", "psi0", "psi1", "z0", "z1", "psi_prof", "z_prof", "event", "t0", "v0", "z_T")
+    __slots__ = ("name", "T", "psi0", "psi1", "z0", "z1", "psi_prof", "z_prof", "event", "t0", "v0", "z_T", "z_ff")
 
     def __init__(self, name, T, psi0, psi1, z0, z1, psi_prof="min_jerk", z_prof="min_jerk", event=None, v0=0.0,
-                 z_T=None):
+                 z_T=None, z_ff=True):
         self.name, self.T = name, float(T)
         self.z_T = self.T if z_T is None else float(z_T)  # duration of the depth move
         self.psi0, self.psi1, self.z0, self.z1 = psi0, psi1, z0, z1
         self.psi_prof, self.z_prof, self.event, self.v0 = psi_prof, z_prof, event, v0
         self.t0 = 0.0
+        self.z_ff = z_ff  # feed the depth rate forward (False: the set-point moves, the hand is not driven)
 
 
 def _profile(kind: str, s: float, T: float, ramp: float, v0: float = 0.0) -> tuple[float, float]:
@@ -216,7 +220,7 @@ class _ScrewSkill(Skill):
 
     def regrasp(self, psi_to):
         task = self.task
-        yield _Seg("unload", task.unload_time, self.psi, self.psi, self.z, self.depth, z_prof="linear")
+        yield _Seg("unload", task.unload_time, self.psi, self.psi, self.z, self.depth, z_prof="linear", z_ff=False)
         yield _Seg("return", task.regrasp_time, self.psi, psi_to, self.z, self.z, event="release")
         # let the hand settle on its set-point before closing, so the grasp height holds
         yield _Seg("settle", 0.2, psi_to, psi_to, self.z, self.z)
@@ -283,7 +287,7 @@ class _ScrewSkill(Skill):
             psi = seg.psi0 + (seg.psi1 - seg.psi0) * f
             dpsi = (seg.psi1 - seg.psi0) * fr
         f, fr = _profile(seg.z_prof, s, seg.z_T, ramp)
-        return psi, seg.z0 + (seg.z1 - seg.z0) * f, dpsi, (seg.z1 - seg.z0) * fr
+        return psi, seg.z0 + (seg.z1 - seg.z0) * f, dpsi, (seg.z1 - seg.z0) * fr * seg.z_ff
 
     def command(self, k, t, state):
         task = self.task
@@ -351,12 +355,16 @@ class ScrewTask(Task):
     #: F/T reading of the step just taken
     #: 3: the bore is entered through a countersink (``countersink``); meta ``final_advance``
     #: counts from just before the tightening turn (after the regrasps)
-    version: ClassVar[int] = 3
+    #: 4: the regrasp's unload moves the set-point without feeding its rate forward (the
+    #: feed-forward drove the hand up once the push had gone and lifted the screw about
+    #: 0.6 mm off the thread before the grasp opened; pybullet trials: engagement within
+    #: 0.02 s, final tip depth within 0.04 mm of version 3)
+    version: ClassVar[int] = 4
     outcomes: ClassVar[tuple[str, ...]] = ("success_first_turn", "success_second_turn", "no_thread", "no_screw")
     #: the wrist range, regrasp and speeds are the Panda's (joint 7 turns the screw)
     robots: ClassVar[tuple[str, ...]] = ("franka",)
     needs: ClassVar[tuple[str, ...]] = ("gripper",)
-    backends: ClassVar[tuple[str, ...]] = ("pybullet",)
+    backends: ClassVar[tuple[str, ...]] = ("pybullet", "mujoco")
     signals: ClassVar[tuple[str, ...]] = ("q", "dq", "pose_B_E", "wrench_B", "wrench_S")
 
     param_rules = {
