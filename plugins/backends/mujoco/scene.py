@@ -172,13 +172,17 @@ class SceneBodies:
             if not g.name:
                 g.name = f"geom{i}_{g.parent.name}"
         welds, excludes = compliance.weld_parents(spec), compliance.excluded(spec)
+        special = soft.keys() | light | held
+        owner = [g.parent.name for g in geoms]
+        picked = [i for i, n in enumerate(owner) if n in special]  # the pairs need one of these
         for i, g in enumerate(geoms):
-            for h in geoms[i + 1:]:
-                kg, kh = soft.get(g.parent.name), soft.get(h.parent.name)
-                is_light = g.parent.name in light or h.parent.name in light
-                is_held = g.parent.name in held or h.parent.name in held
-                if kg is None and kh is None and not is_light and not is_held:
-                    continue
+            # every later geom for a special one, else the later special ones (same order)
+            later = range(i + 1, len(geoms)) if owner[i] in special else [j for j in picked if j > i]
+            for j in later:
+                h = geoms[j]
+                kg, kh = soft.get(owner[i]), soft.get(owner[j])
+                is_light = owner[i] in light or owner[j] in light
+                is_held = owner[i] in held or owner[j] in held
                 if not compliance.can_collide(g, h, welds, excludes):
                     continue
                 k = compliance.series(kg and kg[0], kh and kh[0])
