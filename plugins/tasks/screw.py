@@ -102,7 +102,8 @@ MuJoCo (measured with tests/test_screw_task.py's short config, seeds 0-2, backen
     contact 50-78 N. Before the held pairs (MuJoCo's standard contact, whose response
     scales with the arm's effective mass) the held screw was squeezed with 4e3 N (1.6e5 N
     with 5 ms contacts) and, on seed 0, a false drop ended the search after 0.1 s. CPU
-    time per trial (the thread's, median over the 12 trials): MuJoCo 2.0 s, pybullet 2.7 s.
+    time per trial (the thread's; median over the 12 trials, median of 3 interleaved
+    passes): MuJoCo 2.0 s, pybullet 3.2 s.
 
 Source
     TPEM paper's screwing experiment (Franka Emika, stainless screw, counter-clockwise

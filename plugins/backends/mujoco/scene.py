@@ -19,7 +19,9 @@ held body's contacts with static bodies are explicit pairs of ``min_contact_stif
 N/m, critically damped for the pair's mass estimate (its link's): with MuJoCo's standard
 contact, whose response scales with the arm's effective mass, a screw held in a threaded
 hole was squeezed with single-contact forces of 1.5e3-1.4e4 N (now <= 103 N; pybullet's
-grasp: <= 74 N); the pairs are rebuilt at every grasp and release.
+grasp: <= 74 N); the pairs are rebuilt at every grasp and release. Their cost: a peg
+trial (25 held pairs) takes about 30 % more CPU than with MuJoCo's own contacts
+(measured; not profiled further), its insertion 8.34 mm deep (was 8.17; pybullet 8.39).
 """
 from __future__ import annotations
 
