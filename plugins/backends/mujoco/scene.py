@@ -21,7 +21,8 @@ contact, whose response scales with the arm's effective mass, a screw held in a 
 hole was squeezed with single-contact forces of 1.5e3-1.4e4 N (now <= 103 N; pybullet's
 grasp: <= 74 N); the pairs are rebuilt at every grasp and release. Their cost: a peg
 trial (25 held pairs) takes about 30 % more CPU than with MuJoCo's own contacts
-(measured; not profiled further); its success inserts 8.49 / 8.34 mm deep on seeds 0 / 1
+(explicit pairs skip MuJoCo's broad- and mid-phase filter: mj_collision 22 vs 17 us at
+one state of the peg in its hole); its success inserts 8.49 / 8.34 mm deep on seeds 0 / 1
 (were 8.41 / 8.17; pybullet 8.39 / 8.25).
 """
 from __future__ import annotations
