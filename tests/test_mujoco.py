@@ -76,6 +76,17 @@ def test_bad_parameters_are_named():
         MuJoCoBackend(contact_impedance=(0.9, 1.2)).create(Franka())
     with pytest.raises(ConfigError, match="timestep"):
         MuJoCoBackend(timestep=0.0007).create(Franka())
+    with pytest.raises(ConfigError, match="tolerance"):
+        MuJoCoBackend(tolerance=0.0).create(Franka())
+
+
+def test_solver_tolerance_reaches_the_model():
+    """The backend's solver tolerance is MuJoCo's (its 1e-8 stopped the Newton solver at
+    wrong solutions on the key lock's contacts: tests/test_key_task.py's force ripple)."""
+    for backend, tol in ((MuJoCoBackend(), 1e-12), (MuJoCoBackend(tolerance=1e-9), 1e-9)):
+        sim = backend.create(Franka())
+        sim.state()  # builds the world
+        assert sim.m.opt.tolerance == pytest.approx(tol)
 
 
 @pytest.fixture(scope="module")

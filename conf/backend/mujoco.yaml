@@ -5,6 +5,7 @@ integrator: implicitfast  # implicitfast | euler | implicit | rk4: MuJoCo's inte
 solver: newton  # newton | cg | pgs: constraint solver
 cone: pyramidal  # pyramidal | elliptic: friction cone
 iterations: 100  # most solver iterations per physics step (stops once converged)
+tolerance: 1.0e-12  # solver convergence tolerance (MuJoCo's 1e-8 stopped the Newton solver at wrong solutions on the key lock's stiff light contacts)
 noslip_iterations: 0  # post-solve iterations removing slip; 0 = off
 impratio: 1.0  # 1, frictional-to-normal impedance ratio (elliptic cones)
 contact_timeconst: 0.02  # s, contact soft-constraint time constant (solref[0]); smaller = stiffer, >= 2 physics steps

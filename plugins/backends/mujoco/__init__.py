@@ -53,6 +53,15 @@ class MuJoCoBackend(Backend):
         solver: constraint solver, "newton", "cg" or "pgs".
         cone: friction cone, "pyramidal" or "elliptic".
         iterations: most solver iterations per step (it stops once converged).
+        tolerance: the solver's convergence tolerance (MuJoCo's ``opt.tolerance``), 1: it
+            stops when one iteration lowers the cost, scaled by the island's inertia, by
+            less, or the scaled gradient is below it. 1e-12: with MuJoCo's 1e-8 the Newton
+            solver stopped after a short step at a wrong solution in steps where the key
+            lock's stiff light contacts change state (measured: a 16-32 kN impulse of the
+            plug's rest stop threw the 20 g plug to 42 rad/s; the plug turned 1-10 degrees
+            during every key insertion of seeds 0-5 and the blade snagged in the turned
+            keyway in seed 1); 1e-12 takes one more iteration there (plug within 0.25
+            degrees, no snag, seeds 0-7; CPU per key trial unchanged within noise).
         noslip_iterations: post-solve iterations that remove slip (0: off).
         impratio: ratio of frictional to normal constraint impedance (elliptic cones).
         contact_timeconst: time constant of the contacts' soft constraint (MuJoCo's
@@ -87,6 +96,7 @@ class MuJoCoBackend(Backend):
         "solver": one_of("newton", "cg", "pgs"),
         "cone": one_of("pyramidal", "elliptic"),
         "iterations": integer_at_least(1),
+        "tolerance": positive,
         "noslip_iterations": integer_at_least(0),
         "impratio": positive,
         "contact_timeconst": positive,
@@ -98,7 +108,7 @@ class MuJoCoBackend(Backend):
 
     def __init__(self, physics_rate: float = 1000.0, timestep: float | None = None,
                  integrator: str = "implicitfast", solver: str = "newton", cone: str = "pyramidal",
-                 iterations: int = 100, noslip_iterations: int = 0, impratio: float = 1.0,
+                 iterations: int = 100, tolerance: float = 1e-12, noslip_iterations: int = 0, impratio: float = 1.0,
                  contact_timeconst: float = 0.02, contact_dampratio: float = 1.0, native_ccd: bool = True,
                  contact_impedance: tuple = (0.9, 0.95), min_contact_stiffness: float = 1e6):
         self._store_params(locals())

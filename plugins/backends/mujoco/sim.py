@@ -84,6 +84,7 @@ class MuJoCoSim(SceneBodies, DelegatedDynamics, Sim):
         o.solver = _SOLVERS[backend.solver]
         o.cone = _CONES[backend.cone]
         o.iterations = int(backend.iterations)
+        o.tolerance = float(backend.tolerance)
         o.noslip_iterations = int(backend.noslip_iterations)
         o.impratio = float(backend.impratio)
         o.gravity = [0.0, 0.0, -9.81]
