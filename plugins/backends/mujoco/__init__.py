@@ -54,14 +54,16 @@ class MuJoCoBackend(Backend):
         cone: friction cone, "pyramidal" or "elliptic".
         iterations: most solver iterations per step (it stops once converged).
         tolerance: the solver's convergence tolerance (MuJoCo's ``opt.tolerance``), 1: it
-            stops when one iteration lowers the cost, scaled by the island's inertia, by
-            less, or the scaled gradient is below it. 1e-12: with MuJoCo's 1e-8 the Newton
-            solver stopped after a short step at a wrong solution in steps where the key
-            lock's stiff light contacts change state (measured: a 16-32 kN impulse of the
-            plug's rest stop threw the 20 g plug to 42 rad/s; the plug turned 1-10 degrees
-            during every key insertion of seeds 0-5 and the blade snagged in the turned
-            keyway in seed 1); 1e-12 takes one more iteration there (plug within 0.25
-            degrees, no snag, seeds 0-7; CPU per key trial unchanged within noise).
+            stops when one iteration lowers the cost, scaled by the inertia, by less, or the
+            scaled gradient is below it. 1e-12: with MuJoCo's 1e-8 the Newton solver
+            stopped after 2 iterations at a wrong solution in physics steps where the key
+            lock's stiff light contacts change state (measured, seed 1: the plug's rest
+            stop pushed 16-32 kN for one 0.2 ms step and threw the 20 g plug to 42 rad/s;
+            the same step at 1e-10 or 1e-12 takes a third iteration: 7 N; ls_tolerance
+            1e-6 alone does not help). With 1e-8 the plug turned 1-10 degrees during the
+            key insertion in every seed of 0-5 and the blade snagged in seed 1; with 1e-12
+            it stays within 0.25 degrees (seeds 0-7), 9 % more iterations per step, CPU per
+            key, peg or door trial unchanged within noise (medians of 3).
         noslip_iterations: post-solve iterations that remove slip (0: off).
         impratio: ratio of frictional to normal constraint impedance (elliptic cones).
         contact_timeconst: time constant of the contacts' soft constraint (MuJoCo's
