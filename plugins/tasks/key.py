@@ -88,20 +88,19 @@ On MuJoCo
     The lock is the same mechanism (a hinge and slides with limits, the block as the held
     hinge's Coulomb friction). The backend gives the light wafers contacts as stiff as
     its ``min_contact_stiffness`` (short contact time constants and physics steps; MuJoCo's
-    default contacts let the wafers sink 2 mm and the key pass under them). Measured
-    (seeds 0-3, MuJoCo 4.1, default backend): the right key inserts to 27.0 mm and turns to
-    89.3-89.4 degrees (seed 2: unachieved at 2.2 degrees, as on pybullet), wrong key and
-    short insertion stop at 2.1-3.2 degrees, insertion resistance 0.8-1.5 N mean with 8-12
-    peaks up to 4-6 N; the robot's moment stays at the limit against the wrong key.
-    The backend's solver tolerance is 1e-12: with MuJoCo's 1e-8 the Newton solver stopped
-    early in some physics steps where these stiff light contacts change state, and the
-    plug's rest stop threw the plug (16-32 kN for one 0.2 ms step); the plug turned
-    1-10 degrees while the key went in (every seed of 0-5), was held there by the shear-
-    line block, and the blade snagged in the turned keyway (seed 1: peaks of 11-15 N).
-    Measured with 1e-12 (seeds 0-7, both keys): plug within 0.25 degrees during the
-    insertion, insertion resistance 0.7-1.4 N mean, peaks up to 4-6.5 N, no peak above 8 N
-    (pybullet, same seeds: 0.9-1.6 N mean, peaks 6.3-12 N, one above 8 N in seeds 3, 4,
-    5, 7).
+    default contacts let the wafers sink 2 mm and the key pass under them), and a solver
+    tolerance of 1e-12: with MuJoCo's 1e-8 the Newton solver stopped early in some physics
+    steps where these stiff light contacts change state, and the plug's rest stop threw
+    the plug (16-32 kN for one 0.2 ms step); the plug turned 1-12 degrees while the key
+    went in (every seed of 0-7; pybullet: within 0.05), was held there by the shear-line
+    block, and the blade snagged in the turned keyway (seed 1: peaks of 11-15 N).
+    Measured (MuJoCo 4.1, default backend; seeds 0-3): the right key inserts to 27.0 mm
+    and turns to 89.3-89.4 degrees (seed 2: unachieved at 2.2 degrees, as on pybullet),
+    wrong key and short insertion (22.4-25.3 mm) stop at 2.1-2.2 degrees; the robot's
+    moment stays at the limit against the wrong key. Seeds 0-7, both keys: plug within
+    0.25 degrees during the insertion, insertion resistance 0.7-1.4 N mean, peaks up to
+    4-6.5 N, none above 8 N (pybullet, same seeds: 0.9-1.6 N mean, peaks 6.3-12 N, one
+    above 8 N in seeds 3, 4, 5, 7).
 
 Source
     TPEM paper's key experiment (Franka Emika: key grasped and placed in front of the

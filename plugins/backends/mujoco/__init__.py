@@ -60,10 +60,10 @@ class MuJoCoBackend(Backend):
             lock's stiff light contacts change state (measured, seed 1: the plug's rest
             stop pushed 16-32 kN for one 0.2 ms step and threw the 20 g plug to 42 rad/s;
             the same step at 1e-10 or 1e-12 takes a third iteration: 7 N; ls_tolerance
-            1e-6 alone does not help). With 1e-8 the plug turned 1-10 degrees during the
-            key insertion in every seed of 0-5 and the blade snagged in seed 1; with 1e-12
-            it stays within 0.25 degrees (seeds 0-7), 9 % more iterations per step, CPU per
-            key, peg or door trial unchanged within noise (medians of 3).
+            1e-6 alone does not help). With 1e-8 the plug turned 1-12 degrees during the
+            key insertion in every seed of 0-7 and the blade snagged in seed 1; with 1e-12
+            it stays within 0.25 degrees (seeds 0-7; pybullet: 0.05), 9 % more iterations
+            per step, CPU per key, peg or door trial unchanged within noise (medians of 3).
         noslip_iterations: post-solve iterations that remove slip (0: off).
         impratio: ratio of frictional to normal constraint impedance (elliptic cones).
         contact_timeconst: time constant of the contacts' soft constraint (MuJoCo's
