@@ -286,3 +286,50 @@ def test_light_parts_get_contacts_of_min_contact_stiffness():
     bare.add_box((0.1, 0.1, 0.02), (2.0, 0, -0.02, 0, 0, 0, 1))
     bare.step(np.zeros(7))
     assert bare.substeps == 1 and bare.m.npair == 0 and bare.m.opt.timestep == pytest.approx(1e-3)
+
+
+@pytest.mark.parametrize("cone", ["pyramidal", "elliptic"])
+def test_held_body_on_static_bodies_is_min_contact_stiffness_per_point(cone):
+    """A held box (friction 1) pressed 0.5 mm into a static table of two boxes (0.4) and
+    a static wall (0.2): every contact point is the spring ``min_contact_stiffness`` N/m
+    with the damper critical for the box's mass estimate 1 / A0 (k' d / R and b' / R of
+    its constraint rows, see ``compliance``) and the smaller friction. The table's
+    contacts are MuJoCo's own (no explicit pair: the broad-phase keeps them), the wall's
+    other friction an explicit pair; after the release the box's geoms are back to the
+    backend's parameters."""
+    import mujoco
+
+    from plugins.backends.mujoco.model import friction_priority
+
+    backend = MuJoCoBackend(cone=cone)
+    sim = backend.create(Franka())
+    sim.state()
+    x, y, z = sim.pose(sim.robot.ee_frame)[:3]
+    z0, pen = z - 0.06, 0.0005
+    table = [sim.add_box((0.1, 0.2, 0.02), (x + dx, y, z0 - 0.02, 0, 0, 0, 1), friction=0.4) for dx in (-0.1, 0.1)]
+    wall = sim.add_box((0.02, 0.1, 0.008), (x + 0.03 - pen, y, z0 + 0.01, 0, 0, 0, 1), friction=0.2)
+    box = sim.add_box((0.01, 0.01, 0.01), (x, y, z0 + 0.01 - pen, 0, 0, 0, 1), mass=0.05, friction=1.0)
+    sim.attach_to_ee(box)
+    sim.state()
+    m, d = sim.m, sim.d
+    mujoco.mj_forward(m, d)
+    names = {m.geom(int(g)).name for g in (m.pair_geom1[0], m.pair_geom2[0])} if m.npair else set()
+    assert m.npair == 1 and names == {f"{sim._bodies[box].name}_g0", f"{sim._bodies[wall].name}_g0"}, (m.npair, names)
+    k = backend.min_contact_stiffness
+    a0 = float(m.body_invweight0[sim._bodies[box].bodies[0], 0])
+    seen = {}
+    for c in sim._contacts(sim._bodies_of(box), None):
+        con = d.contact[c]
+        other = ({int(m.geom_bodyid[g]) for g in con.geom} - set(sim._bodies[box].bodies)).pop()
+        a = con.efc_address
+        rows = slice(a, a + 2 * (con.dim - 1)) if cone == "pyramidal" else slice(a, a + 1)
+        inv_r = float(np.sum(1.0 / d.efc_R[rows]))
+        assert d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2] * inv_r == pytest.approx(k, rel=1e-6)
+        assert d.efc_KBIP[a, 1] * inv_r == pytest.approx(2.0 * np.sqrt(k / a0), rel=1e-6)
+        seen.setdefault(other, set()).add(round(float(con.friction[0]), 9))
+    bid = {sim._bodies[b].bodies[0]: b for b in table + [wall]}
+    assert {bid[o]: f for o, f in seen.items()} == {table[0]: {0.4}, table[1]: {0.4}, wall: {0.2}}
+    sim.release(box)
+    g = sim.m.geom(f"{sim._bodies[box].name}_g0").id
+    assert sim.m.geom_priority[g] == friction_priority(1.0) and sim.m.geom_friction[g, 0] == 1.0
+    assert list(sim.m.geom_solref[g]) == pytest.approx(list(sim._solref))

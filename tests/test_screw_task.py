@@ -138,10 +138,11 @@ def test_mujoco_release_keeps_the_motion():
         assert np.linalg.norm(v_free - v_held) < 0.2 * np.linalg.norm(v_held), (v_held, v_free)
 
 
-def test_mujoco_held_screw_contacts_are_newton_per_metre_pairs():
-    """On MuJoCo the held screw (part of the hand link) touches the hole through explicit
-    pairs in N/m (MuJoCo's direct solref: negative), rebuilt at every release (the free
-    screw's pairs: a time constant, positive) and grasp."""
+def test_mujoco_held_screw_contacts_are_newton_per_metre():
+    """On MuJoCo the held screw (part of the hand link) touches the static hole through
+    MuJoCo's own contacts with the screw geom's parameters in N/m (MuJoCo's direct
+    solref: negative; no explicit pair), rebuilt at every release (the free screw's
+    pair: a time constant, positive) and grasp."""
     from framework.scene import Box, Cylinder
 
     robot = Franka()
@@ -153,12 +154,14 @@ def test_mujoco_held_screw_contacts_are_newton_per_metre_pairs():
         screw = sim.add_body([Cylinder(0.0035, 0.01)], tuple(p[:3] - [0.0, 0.0, 0.03]) + (0.0, 0.0, 0.0, 1.0),
                              mass=0.0065)
 
-        def solrefs():
+        def solrefs():  # (the pairs' solref[0], the screw geom's solref[0])
             sim.step(np.zeros(robot.dof))
             m = sim.m
             ids = {sim._record(b).bodies[0] for b in (hole, screw)}
+            g = int(np.flatnonzero(m.geom_bodyid == sim._record(screw).bodies[0])[0])
             return [float(m.pair_solref[i][0]) for i in range(m.npair)
-                    if {int(m.geom_bodyid[m.pair_geom1[i]]), int(m.geom_bodyid[m.pair_geom2[i]])} == ids]
+                    if {int(m.geom_bodyid[m.pair_geom1[i]]), int(m.geom_bodyid[m.pair_geom2[i]])} == ids], \
+                float(m.geom_solref[g][0])
 
         grip = sim.attach_to_ee(screw)
         held = solrefs()
@@ -166,9 +169,9 @@ def test_mujoco_held_screw_contacts_are_newton_per_metre_pairs():
         free = solrefs()
         sim.attach_to_ee(screw)
         again = solrefs()
-    assert len(held) == 1 and held[0] < 0, held
-    assert len(free) == 1 and free[0] > 0, free
-    assert again == pytest.approx(held, rel=1e-3)  # A0 follows the arm a little
+    assert held[0] == [] and held[1] < 0, held
+    assert len(free[0]) == 1 and free[0][0] > 0 and free[1] > 0, free
+    assert again[0] == [] and again[1] == pytest.approx(held[1], rel=1e-3)  # A0 follows the arm a little
 
 
 def test_config_keys_match_constructor():

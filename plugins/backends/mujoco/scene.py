@@ -91,6 +91,8 @@ def _volume(s) -> float:
 class SceneBodies:
     """The scene methods of framework.interfaces.Sim on MuJoCo (see the module docstring)."""
 
+    _held_geoms: dict = {}  # held geom name -> the friction of its own contacts with static geoms (_sync_pairs)
+
     # -- spec building ---------------------------------------------------------------------
     def _add_geoms(self, body, sb_name: str, shapes, mass: float, friction: float, bits, stiffness=None,
                    damping=None) -> None:
@@ -159,12 +161,13 @@ class SceneBodies:
         """Before a compile: one explicit contact pair for each geom of a compliant body
         (``contact_stiffness``) or of a light movable body (``compliance.light_mass_bound``)
         and each geom it can touch, with the smaller friction; their solref/solimp follow
-        in ``_after_build`` (see ``compliance``)."""
+        in ``_after_build`` (see ``compliance``). A held body's contacts with static bodies
+        stay MuJoCo's own (``_held_classes``) except where its geom cannot carry them."""
         spec = self._spec
         for p in list(spec.pairs):  # by name: deleting a body may already have taken its pairs
             if p.name.startswith("cpair"):
                 spec.delete(p)
-        self._pairs, self._pair_kc = [], []
+        self._pairs, self._pair_kc, self._held_geoms = [], [], {}
         soft = {sb.name: (sb.stiffness, sb.damping or 0.0) for sb in self._bodies if sb.stiffness is not None}
         bound = compliance.light_mass_bound(self.backend.min_contact_stiffness, *self._solref, self._solimp)
         light = {n for n, mass in self._movable_masses().items() if mass < bound}
@@ -179,25 +182,56 @@ class SceneBodies:
         special = soft.keys() | light | held
         owner = [g.parent.name for g in geoms]
         picked = [i for i, n in enumerate(owner) if n in special]  # the pairs need one of these
+        candidates = []
         for i, g in enumerate(geoms):
             # every later geom for a special one, else the later special ones (same order)
             later = range(i + 1, len(geoms)) if owner[i] in special else [j for j in picked if j > i]
             for j in later:
-                h = geoms[j]
-                kg, kh = soft.get(owner[i]), soft.get(owner[j])
-                is_light = owner[i] in light or owner[j] in light
-                is_held = owner[i] in held or owner[j] in held
-                if not compliance.can_collide(g, h, welds, excludes):
-                    continue
-                k = compliance.series(kg and kg[0], kh and kh[0])
-                c = compliance.series(kg and kg[1], kh and kh[1])
-                if k is None and is_held and not is_light:  # held on static bodies: min_contact_stiffness, critically damped
-                    k, c = self.backend.min_contact_stiffness, None
-                p = spec.add_pair(name=f"cpair{len(self._pairs)}", geomname1=g.name, geomname2=h.name)
-                mu = compliance.contact_friction(g, h)
-                p.friction, p.condim = [mu, mu, 0.005, 0.0001, 0.0001], 3 if mu > 0 else 1  # 1: frictionless
-                self._pairs.append(p)
-                self._pair_kc.append((k, c, mu))
+                if compliance.can_collide(g, geoms[j], welds, excludes):
+                    candidates.append((i, j))
+        self._held_geoms = self._held_classes(geoms, owner, candidates, held, soft, welds)
+        for i, j in candidates:
+            g, h = geoms[i], geoms[j]
+            kg, kh = soft.get(owner[i]), soft.get(owner[j])
+            is_light = owner[i] in light or owner[j] in light
+            is_held = owner[i] in held or owner[j] in held
+            if kg is None and kh is None and not is_light and not is_held:
+                continue
+            mu = compliance.contact_friction(g, h)
+            a, b = (i, j) if owner[i] in held else (j, i)
+            if self._held_geoms.get(geoms[a].name) == mu and owner[b] not in soft and self._static(owner[b], welds):
+                continue  # held on rigid static: MuJoCo's own contact with the held geom's parameters
+            k = compliance.series(kg and kg[0], kh and kh[0])
+            c = compliance.series(kg and kg[1], kh and kh[1])
+            if k is None and is_held and not is_light:  # held on static bodies: min_contact_stiffness, critically damped
+                k, c = self.backend.min_contact_stiffness, None
+            p = spec.add_pair(name=f"cpair{len(self._pairs)}", geomname1=g.name, geomname2=h.name)
+            p.friction, p.condim = [mu, mu, 0.005, 0.0001, 0.0001], 3 if mu > 0 else 1  # 1: frictionless
+            self._pairs.append(p)
+            self._pair_kc.append((k, c, mu))
+
+    @staticmethod
+    def _static(body: str, welds: dict) -> bool:
+        """Whether the body is welded to the world (``compliance.weld_parents``)."""
+        return not welds.get(body, ("", ""))[0]
+
+    @staticmethod
+    def _held_classes(geoms, owner, candidates, held: set, soft: dict, welds: dict) -> dict:
+        """For each geom of a held body that can touch rigid static geoms: the friction its
+        contacts with them get through MuJoCo's own collision (name -> Coulomb coefficient).
+        The held geom is given the highest priority after the compile, so such a contact
+        takes all its parameters from the held geom (MuJoCo's ``mj_contactParam``), one
+        friction for all: the smaller of the two coefficients that the most of its static
+        partners share; the other partners keep explicit pairs."""
+        static = {}  # held geom index -> [smaller coefficient with each rigid static partner]
+        for i, j in candidates:
+            for a, b in ((i, j), (j, i)):
+                if owner[a] in held and owner[b] not in held | soft.keys() and SceneBodies._static(owner[b], welds):
+                    static.setdefault(a, []).append(compliance.contact_friction(geoms[a], geoms[b]))
+        out = {}
+        for a, mus in static.items():
+            out[geoms[a].name] = max(sorted(set(mus)), key=mus.count)  # the most shared (ties: the smallest)
+        return out
 
     def _set_pair_params(self) -> None:
         """After a compile: each explicit pair's solref/solimp from the model's A0: a
@@ -225,9 +259,26 @@ class SceneBodies:
                 m.pair_solref[i], m.pair_solimp[i] = compliance.direct_solref(
                     k, c, a0[j], mu, cone=cone, condim=int(m.pair_dim[i]), impratio=imp, timestep=float(m.opt.timestep))
 
+    def _set_held_params(self) -> None:
+        """After a compile (and the physics step): each held geom of ``_held_geoms`` the
+        contact of ``min_contact_stiffness`` N/m per point, critically damped for its
+        body's mass estimate 1 / A0 (the static partner adds nothing to A0), as the
+        explicit pairs get it, in its own solref/solimp/friction/condim, and a priority
+        above every other geom's, so its dynamic contacts take them (``_held_classes``)."""
+        m, k = self.m, self.backend.min_contact_stiffness
+        top = int(m.geom_priority.max()) + 1
+        for name, mu in self._held_geoms.items():
+            g = m.geom(name).id
+            a0, condim = float(m.body_invweight0[m.geom_bodyid[g], 0]), 3 if mu > 0 else 1
+            m.geom_solref[g], m.geom_solimp[g] = compliance.direct_solref(
+                k, 2.0 * math.sqrt(k / a0), a0, mu, cone=m.opt.cone, condim=condim, impratio=float(m.opt.impratio),
+                timestep=float(m.opt.timestep))
+            m.geom_friction[g, 0], m.geom_condim[g], m.geom_priority[g] = mu, condim, top
+
     def _after_build(self) -> None:
         m = self.m
         self._set_pair_params()
+        self._set_held_params()
         for sb in self._bodies:
             sb.bodies = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, sb.name)]
             if sb.hinge is not None:
@@ -343,7 +394,7 @@ class SceneBodies:
     def ignore_robot_collisions(self, body) -> None:
         sb = self._record(body)
         sb.ignore_robot = True
-        self._dirty = self._dirty or bool(self._pairs)  # the compliant pairs follow the bits
+        self._dirty = self._dirty or bool(self._pairs or self._held_geoms)  # the compliant pairs follow the bits
         for g in self._spec.body(sb.name).geoms:
             g.contype, g.conaffinity = NO_ROBOT_BITS
         if self.m is not None and not self._dirty:
@@ -362,7 +413,7 @@ class SceneBodies:
     def set_friction(self, body, friction: float) -> None:
         sb = self._record(body)
         sb.friction = float(friction)
-        self._dirty = self._dirty or bool(self._pairs)  # and their friction
+        self._dirty = self._dirty or bool(self._pairs or self._held_geoms)  # and their friction
         for g in self._spec.body(sb.name).geoms:
             g.friction = [float(friction), 0.005, 0.0001]
             g.priority = friction_priority(friction)
