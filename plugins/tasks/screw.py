@@ -86,7 +86,7 @@ Physics model (pybullet)
 
 MuJoCo (measured with tests/test_screw_task.py's short config, seeds 0-2, backend defaults)
     The held screw is part of the hand link (no grasp offset, no yield in the grasp); its
-    contacts with the hole are explicit pairs of ``min_contact_stiffness`` (1e6 N/m),
+    contacts with the hole are of ``min_contact_stiffness`` (1e6 N/m) per point,
     critically damped, the seat's ``seat_stiffness`` is N/m as on pybullet, and the
     released screw's contacts are as stiff (plugins/backends/mujoco/scene.py). Every
     outcome ends as on pybullet: final tip depth 11.90-11.99 mm when engaged (pybullet
@@ -99,7 +99,8 @@ MuJoCo (measured with tests/test_screw_task.py's short config, seeds 0-2, backen
     successes' tightening: median -0.013 to -0.030 N m (pybullet -0.005 to -0.015), 1st
     percentile -0.14 to -0.33 N m (-0.04 to -0.31). Largest sum of the screw's contact
     normal forces in one control step 106-721 N (pybullet 36-504 N), largest single
-    contact 50-78 N. Before the held pairs (MuJoCo's standard contact, whose response
+    contact 47-105 N (51-77 N as explicit pairs: the same per-contact parameters, the
+    contacts in another order in the solver). Before the held pairs (MuJoCo's standard contact, whose response
     scales with the arm's effective mass) the held screw was squeezed with 4e3 N (1.6e5 N
     with 5 ms contacts) and, on seed 0, a false drop ended the search after 0.1 s. CPU
     time per trial (the thread's; median over the 12 trials, median of 3 interleaved

@@ -15,15 +15,24 @@ and on pybullet, four contact points each; 1.8 mm on Drake's one-point contact).
 contacts of movable scene bodies (free, hinged, mechanism links) are explicit pairs too,
 each at least the backend's ``min_contact_stiffness`` stiff (a shorter time constant, and
 the world's physics step shortened with it, for light parts such as a lock's wafers). A
-held body's contacts with static bodies are explicit pairs of ``min_contact_stiffness``
-N/m, critically damped for the pair's mass estimate (its link's): with MuJoCo's standard
+held body's contacts with rigid static bodies are of ``min_contact_stiffness`` N/m per
+point, critically damped for the pair's mass estimate (its link's): with MuJoCo's standard
 contact, whose response scales with the arm's effective mass, a screw held in a threaded
-hole was squeezed with single-contact forces of 1.5e3-1.4e4 N (now <= 103 N; pybullet's
-grasp: <= 74 N); the pairs are rebuilt at every grasp and release. Their cost: a peg
-trial (25 held pairs) takes about 30 % more CPU than with MuJoCo's own contacts
-(explicit pairs skip MuJoCo's broad- and mid-phase filter: mj_collision 22 vs 17 us at
-one state of the peg in its hole); its success inserts 8.49 / 8.34 mm deep on seeds 0 / 1
-(were 8.41 / 8.17; pybullet 8.39 / 8.25).
+hole was squeezed with single-contact forces of 1.5e3-1.4e4 N (now <= ~105 N; pybullet's
+grasp: <= 74 N). They stay MuJoCo's own contacts, found by its broad- and mid-phase: the
+held geom carries the direct solref/solimp (``compliance.direct_solref``), the friction
+and condim of those contacts and a priority above every other geom's, so MuJoCo's
+``mj_contactParam`` takes all of them from it (for equal priorities it would mix solimp
+by ``solmix`` and take friction's maximum and solref's element-wise minimum); a static
+partner whose smaller friction differs from the one the held geom carries (the most
+shared) keeps an explicit pair, as do its contacts with movable and compliant bodies. All
+is rebuilt at every grasp and release. As explicit pairs (before), which skip MuJoCo's
+broad- and mid-phase, a peg trial's 25 held pairs cost mj_collision 14.7-18.5 us against
+9.3-12.0 us now (steps 1500-4500 of the Franka's peg trial, seed 1) and the trial about
+15 % more CPU (medians 0.215 / 0.226 s against 0.183 / 0.195 s on seeds 1 / 0; MuJoCo's
+standard held contacts: 0.188 / 0.195 s). The peg's success inserts 8.49 / 8.34 mm deep on
+seeds 0 / 1 either way (with MuJoCo's standard held contacts 8.41 / 8.17; pybullet 8.39 /
+8.25).
 """
 from __future__ import annotations
 
