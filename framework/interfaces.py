@@ -34,7 +34,7 @@ class Recording:
     q: np.ndarray  # (N, dof) rad
     dq: np.ndarray  # (N, dof) rad/s
     tau_cmd: np.ndarray  # (N, dof) N m, applied by the actuators
-    pose: np.ndarray  # (N, 7) end effector in B
+    pose: np.ndarray  # (N, 7) end effector in B, quaternion with w >= 0 (either sign is the same rotation)
     jacobian: np.ndarray  # (N, 6, dof) model Jacobian at the end effector, B axes
     calibration: slice
     record: slice
@@ -233,8 +233,17 @@ class Sim(Dynamics):
     @abstractmethod
     def control_inputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """What a torque controller reads each cycle, in one call: (q rad, dq rad/s,
-        simulated end-effector pose (7,) in B, *model* Jacobian (6, dof) at the end
-        effector, *model* bias torques C dq + g in N m)."""
+        simulated end-effector pose (7,) in B with the quaternion's w >= 0, *model*
+        Jacobian (6, dof) at the end effector, *model* bias torques C dq + g in N m)."""
+
+    def control_state(self) -> tuple[np.ndarray, np.ndarray, object]:
+        """Optional hook of the compiled control cycle (framework.control.rollout): (q
+        rad, dq rad/s, chain) with q, dq (dof,) float64 contiguous arrays of the arm
+        state now (they may be views of the engine's state, read before the next
+        ``step``) and ``chain`` the model's ``framework.control.chain.ChainModel``, whose
+        forward kinematics at (q, dq) give the end-effector pose (w >= 0), J and bias
+        that ``control_inputs`` returns. A Sim without it runs ``control_inputs``."""
+        self._unsupported("control_state")
 
     @abstractmethod
     def pose(self, frame: str | None = None) -> np.ndarray:

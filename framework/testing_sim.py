@@ -160,7 +160,15 @@ def check_stepping(backend: Backend, robot: Robot) -> None:
         cq, cdq, pose, J, b = sim.control_inputs()
         assert np.allclose(cq, q0, atol=1e-12) and np.allclose(cdq, dq0, atol=1e-12), (
             f"{name}: control_inputs' q, dq differ from state")
-        assert np.allclose(pose, sim.pose(), atol=1e-9), f"{name}: control_inputs' pose differs from pose()"
+        ref = sim.pose()
+        ref[3:] *= 1.0 if ref[6] * pose[6] + ref[3:6] @ pose[3:6] >= 0 else -1.0  # q and -q: the same rotation
+        assert pose[6] >= 0 and np.allclose(pose, ref, atol=1e-9), (
+            f"{name}: control_inputs' pose differs from pose() or has w < 0")
+        if sim.supports("control_state"):  # the compiled cycle's hook: the same state and model
+            hq, hdq, chain = sim.control_state()
+            assert np.array_equal(hq, cq) and np.array_equal(hdq, cdq), f"{name}: control_state differs from control_inputs"
+            assert all(np.array_equal(a, c) for a, c in zip(chain.control_queries(hq, hdq), (pose, J, b))), (
+                f"{name}: control_state's chain model differs from control_inputs'")
         assert np.allclose(pose[:3], sim.fk(q0)[:3], atol=1e-6), f"{name}: pose() differs from fk of the state"
         assert np.allclose(J, sim.model.jacobian(q0), atol=1e-9), f"{name}: control_inputs' J is not the model's"
         assert np.allclose(b, sim.model.bias_torques(q0, dq0), atol=1e-9 * (1 + np.abs(b).max())), (

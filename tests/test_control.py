@@ -283,11 +283,15 @@ def test_buffers_grow_and_keep_their_rows():
     buf = _Buffers(4, DOF, ft=True)
     for k in range(11):
         buf.ensure(k)
-        buf.q[k] = k
+        buf.rows[k] = k + np.arange(buf.rows.shape[1]) / 1000
         buf.ft[k] = -k
-    buf.truncate(11)
-    assert buf.q.shape == (11, DOF) and buf.ft.shape == (11, 6) and buf.jac.shape == (11, 6, DOF)
-    assert np.array_equal(buf.q[:, 0], np.arange(11)) and np.array_equal(buf.ft[:, 0], -np.arange(11))
+    a = buf.arrays(11)
+    assert a["q"].shape == (11, DOF) and a["ft"].shape == (11, 6) and a["jacobian"].shape == (11, 6, DOF)
+    assert all(v.flags.c_contiguous for v in a.values())
+    assert np.array_equal(a["q"][:, 0], np.arange(11)) and np.array_equal(a["ft"][:, 0], -np.arange(11))
+    # the row layout: q, dq, tau, pose, J row-major
+    assert a["dq"][3, 0] == 3 + DOF / 1000 and a["pose"][3, 0] == 3 + 3 * DOF / 1000
+    assert a["jacobian"][3, 1, 2] == 3 + (3 * DOF + 7 + DOF + 2) / 1000
 
 
 def test_force_torque_sensor_is_recorded():

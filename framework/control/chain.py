@@ -418,7 +418,8 @@ class _Urdf:
 class ChainModel(Dynamics):
     """The rigid-body model of a robot arm from its URDF (see the module docstring):
     ``framework.interfaces.Dynamics`` plus the compiled per-cycle ``jacobian_and_bias``
-    and the batched ``inverse_dynamics_batch``.
+    and the batched ``inverse_dynamics_batch``; ``fb``, ``ib``: the packed model for
+    compiled callers (framework.control.kernel's fused control cycle).
 
     urdf_path: the robot's URDF (its true parameters). arm_joints: the joints of q, in
     order. frames: frame name -> link name (``robot.frames``); ee_frame: the default
@@ -504,7 +505,9 @@ class ChainModel(Dynamics):
             I_o[b] += Ic + m * (d @ d * np.eye(3) - np.outer(d, d))
         self.inertia = I_o  # about each body's centre of mass, body axes
         self._frame_cache: dict = {}
-        self._fb, self._ib = pack(self.parent, self.jtype, self.XR, self.Xp, self.axis, self.mass, self.com,
+        #: the packed model (``pack``) of the compiled entry points, end-effector frame;
+        #: new arrays after ``set_frozen`` (read them each cycle, not once)
+        self.fb, self.ib = pack(self.parent, self.jtype, self.XR, self.Xp, self.axis, self.mass, self.com,
                                   self.inertia, self.g, *self.frame(None))
 
     def frame(self, frame: str | None) -> tuple[int, np.ndarray, np.ndarray]:
@@ -523,7 +526,7 @@ class ChainModel(Dynamics):
     def _frame_state(self, q, frame):
         b, FR, Fp = self.frame(frame)
         pose, J = np.empty(7), np.empty((6, self.dof))
-        frame_state(np.asarray(q, float), self._fb, self._ib, b, FR, Fp, pose, J)
+        frame_state(np.asarray(q, float), self.fb, self.ib, b, FR, Fp, pose, J)
         return pose, J
 
     def fk(self, q, frame=None) -> np.ndarray:
@@ -535,7 +538,7 @@ class ChainModel(Dynamics):
 
     def mass_matrix(self, q) -> np.ndarray:
         M = np.empty((self.dof, self.dof))
-        mass_matrix(np.asarray(q, float), self._fb, self._ib, M)
+        mass_matrix(np.asarray(q, float), self.fb, self.ib, M)
         return M
 
     def bias_torques(self, q, dq) -> np.ndarray:
@@ -550,7 +553,7 @@ class ChainModel(Dynamics):
         Q, DQ, DDQ (N, dof) (rad, rad/s, rad/s^2)."""
         Q, DQ, DDQ = (np.ascontiguousarray(x, dtype=float) for x in (Q, DQ, DDQ))
         out = np.empty(Q.shape)
-        inverse_dynamics_batch(Q, DQ, DDQ, self._fb, self._ib, out)
+        inverse_dynamics_batch(Q, DQ, DDQ, self.fb, self.ib, out)
         return out
 
     def jacobian_and_bias(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -562,5 +565,5 @@ class ChainModel(Dynamics):
         """(pose (7,) of the end effector as ``fk``, J (6, dof) there, bias (dof,) N m) at
         (q, dq) (rad, rad/s; float arrays), new arrays, one compiled call."""
         pose, J, b = np.empty(7), np.empty((6, self.dof)), np.empty(self.dof)
-        jacobian_and_bias(q, dq, self._fb, self._ib, pose, J, b)
+        jacobian_and_bias(q, dq, self.fb, self.ib, pose, J, b)
         return pose, J, b

@@ -27,7 +27,9 @@ the null-space posture per cycle (``Target.posture``).
 Floating-point order is part of the contract: trials are compared bit for bit across
 versions, so the operations run in the order written above. The per-cycle arithmetic is
 compiled (framework.control.kernel: loops in that order, no Python object per cycle);
-tests/test_control.py checks it against the equations written in numpy.
+tests/test_control.py checks it against the equations written in numpy. ``read`` and
+``torque`` serve a Sim without the fused cycle's hook; ``packed`` gives the same law's
+constants to the fused cycle (framework.control.rollout), bit for bit the same torques.
 """
 from __future__ import annotations
 
@@ -123,6 +125,16 @@ class CartesianImpedance:
                                   if g != 0.0]).reshape(-1, 4)
         self.saturated = False
         self._zero6 = np.zeros(6)
+
+    def packed(self) -> tuple[np.ndarray, np.ndarray]:
+        """(cfg, integ): the constants of the law packed for the fused control cycle
+        (framework.control.kernel ``measure``/``act``: offset flag, offset m, K, D, k_n,
+        d_n, force-limit error m, moment axis, moment limit N m, dt s, tau_max N m) and
+        the integral action's rows, the same array ``torque`` updates."""
+        cfg = np.concatenate(([0.0 if self.offset is None else 1.0],
+                              np.zeros(3) if self.offset is None else self.offset, self.K, self.D,
+                              [self.kn, self.dn, self._e_max], self._axis, [self._m_max, self._dt], self.tau_max))
+        return cfg.astype(float), self._int
 
     def read(self, inputs) -> ControlState:
         """ControlState at the control point from the Sim's ``control_inputs()`` tuple

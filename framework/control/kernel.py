@@ -19,6 +19,8 @@ import math
 import numpy as np
 from numba import njit
 
+from framework.control.chain import jacobian_and_bias
+
 
 @njit(cache=True)
 def shift_point(pose, J, offset, out_pose, out_J):
@@ -145,16 +147,85 @@ def impedance_torque(q, dq, pose, J, b, p_des, q_des, v_ff, use_vff, posture, K,
     return saturated
 
 
+def row_width(dof: int) -> int:
+    """Columns of one recorded row (``record_row``): q, dq, tau (dof each), pose (7),
+    J (6 dof, row-major)."""
+    return 9 * dof + 7
+
+
 @njit(cache=True)
-def record_cycle(k, q, dq, tau, pose, J, Q, DQ, TAU, POSE, JAC):
-    """Row ``k`` of the rollout's buffers: joint state, commanded torque, control-point
-    pose and Jacobian of one cycle."""
+def record_row(k, q, dq, tau, pose, J, ROWS):
+    """Row ``k`` of the rollout's buffer ``ROWS`` (N, ``row_width``): joint state,
+    commanded torque, control-point pose and Jacobian of one cycle."""
     n = q.shape[0]
     for c in range(n):
-        Q[k, c] = q[c]
-        DQ[k, c] = dq[c]
-        TAU[k, c] = tau[c]
-        for r in range(6):
-            JAC[k, r, c] = J[r, c]
+        ROWS[k, c] = q[c]
+        ROWS[k, n + c] = dq[c]
+        ROWS[k, 2 * n + c] = tau[c]
     for i in range(7):
-        POSE[k, i] = pose[i]
+        ROWS[k, 3 * n + i] = pose[i]
+    o = 3 * n + 7
+    for r in range(6):
+        for c in range(n):
+            ROWS[k, o + r * n + c] = J[r, c]
+
+
+# -- the fused control cycle ---------------------------------------------------------------
+# One cycle in two compiled calls around the skill's ``command``: ``measure`` (the arm state
+# copied in, the chain model's pose, J and bias, the shift to the control point) and ``act``
+# (the impedance law and the recorded row). Each numba call costs ~0.1 µs per argument, so
+# the controller's constants travel packed in one array (``CartesianImpedance.packed``,
+# layout ``_cfg``) and the cycle's state in another (layout ``state_views``).
+
+def state_size(dof: int) -> int:
+    """Length of the fused cycle's state array: q, dq (dof), pose (7), J (6 dof), b (dof),
+    then E's pose (7) and J (6 dof) before the shift to the control point."""
+    return 15 * dof + 14
+
+
+@njit(cache=True)
+def state_views(S, n):
+    """Views (q, dq, pose, J (6, n), b, pose_E, J_E (6, n)) of a state array ``S``."""
+    o = 2 * n
+    J = S[o + 7:o + 7 + 6 * n].reshape((6, n))
+    o2 = 9 * n + 7
+    return (S[0:n], S[n:o], S[o:o + 7], J, S[8 * n + 7:o2], S[o2:o2 + 7],
+            S[o2 + 7:o2 + 7 + 6 * n].reshape((6, n)))
+
+
+@njit(cache=True)
+def _cfg(cfg, n):
+    """Views of a packed controller: (offset flag, offset (3,) m in E, K (6,), D (6,),
+    k_n, d_n, e_max, moment axis (3,), m_max, dt, tau_max (n,))."""
+    return (cfg[0], cfg[1:4], cfg[4:10], cfg[10:16], cfg[16], cfg[17], cfg[18], cfg[19:22], cfg[22], cfg[23],
+            cfg[24:24 + n])
+
+
+@njit(cache=True)
+def measure(q_src, dq_src, fb, ib, cfg, S):
+    """The measured state of one cycle into ``S``: q, dq copied from the engine's
+    ``q_src``, ``dq_src`` (rad, rad/s), the pose, J and bias of the chain model (``fb``,
+    ``ib``: ``ChainModel.fb``, ``.ib``) at E, then moved to the control point."""
+    n = q_src.shape[0]
+    q, dq, pose, J, b, pose_E, J_E = state_views(S, n)
+    for c in range(n):
+        q[c] = q_src[c]
+        dq[c] = dq_src[c]
+    if cfg[0] != 0.0:
+        jacobian_and_bias(q, dq, fb, ib, pose_E, J_E, b)
+        shift_point(pose_E, J_E, cfg[1:4], pose, J)
+    else:
+        jacobian_and_bias(q, dq, fb, ib, pose, J, b)
+
+
+@njit(cache=True)
+def act(k, S, cfg, integ, p_des, q_des, v_ff, use_vff, posture, tau, ROWS):
+    """The impedance law on the state ``S`` (``measure``) into ``tau`` and row ``k`` of
+    ``ROWS``; returns whether the force limit capped the spring (``impedance_torque``)."""
+    n = tau.shape[0]
+    q, dq, pose, J, b = state_views(S, n)[:5]
+    _, _, K, D, kn, dn, e_max, axis, m_max, dt, tau_max = _cfg(cfg, n)
+    saturated = impedance_torque(q, dq, pose, J, b, p_des, q_des, v_ff, use_vff, posture, K, D, kn, dn, tau_max,
+                                 e_max, axis, m_max, integ, dt, tau)
+    record_row(k, q, dq, tau, pose, J, ROWS)
+    return saturated

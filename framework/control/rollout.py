@@ -10,9 +10,13 @@ point's pose and model Jacobian, the wrench through the robot's force/torque sen
 joint (robots with ``ft_joint``) and the engine's contacts on the robot's tactile pads
 (robots with ``pads``), and returns a framework.interfaces.Recording.
 
-Before the loop, ``skill.prepare`` (the times of the cycles). Each cycle, in this order: the Sim's ``control_inputs()``; ``skill.command(k, t,
+Before the loop, ``skill.prepare`` (the times of the cycles). Each cycle, in this order:
+the measured state (a Sim with the ``control_state`` hook: the arm state it exposes and
+the chain model's pose, J and bias in one compiled call, ``kernel.measure``; otherwise
+the Sim's ``control_inputs()`` and the controller's ``read``); ``skill.command(k, t,
 state)`` (the skill may act on its scene here: mechanism forces, grasps) returns the
-Target or None to end; the controller's torque; ``sim.step``; the sensor reads;
+Target or None to end; the controller's torque and the recorded row (one compiled call,
+``kernel.act``, with the hook); ``sim.step``; the sensor reads;
 ``skill.observe(k, t)`` (what the skill's program senses after the step).
 
 ``trial_signals`` and ``skill_meta`` give what every task's Trial carries: the robot's
@@ -26,7 +30,7 @@ from typing import Sequence
 import numpy as np
 
 from framework.control.impedance import CartesianImpedance, ControlState, Target
-from framework.control.kernel import record_cycle
+from framework.control.kernel import act, measure, record_row, row_width, state_size, state_views
 from framework.errors import UnsupportedError
 from framework.interfaces import Recording
 from framework.geometry import quat_to_matrix
@@ -60,30 +64,32 @@ class Skill:
 
 
 class _Buffers:
-    """Per-cycle arrays that grow by doubling where the length is not known before."""
+    """The per-cycle rows (``kernel.record_row``: q, dq, tau, pose, J) and F/T readings,
+    grown by doubling where the length is not known before."""
 
     def __init__(self, n: int, dof: int, ft: bool):
-        self.n = n
-        self.q, self.dq, self.tau = np.empty((n, dof)), np.empty((n, dof)), np.empty((n, dof))
-        self.pose, self.jac = np.empty((n, 7)), np.empty((n, 6, dof))
+        self.n, self.dof = n, dof
+        self.rows = np.empty((n, row_width(dof)))
         self.ft = np.empty((n, 6)) if ft else None
-
-    def names(self):
-        return [k for k in ("q", "dq", "tau", "pose", "jac", "ft") if getattr(self, k) is not None]
 
     def ensure(self, k: int) -> None:
         if k < self.n:
             return
-        for name in self.names():
+        for name in ("rows", "ft"):
             a = getattr(self, name)
-            b = np.empty((2 * self.n,) + a.shape[1:])
-            b[:self.n] = a
-            setattr(self, name, b)
+            if a is not None:
+                b = np.empty((2 * self.n,) + a.shape[1:])
+                b[:self.n] = a
+                setattr(self, name, b)
         self.n *= 2
 
-    def truncate(self, n: int) -> None:
-        for name in self.names():
-            setattr(self, name, getattr(self, name)[:n])
+    def arrays(self, k: int) -> dict:
+        """The first ``k`` rows as the Recording's arrays (contiguous copies)."""
+        n, R = self.dof, self.rows[:k]
+        cut = lambda a, b: np.ascontiguousarray(R[:, a:b])  # noqa: E731
+        return {"q": cut(0, n), "dq": cut(n, 2 * n), "tau_cmd": cut(2 * n, 3 * n), "pose": cut(3 * n, 3 * n + 7),
+                "jacobian": cut(3 * n + 7, 9 * n + 7).reshape(k, 6, n),
+                "ft": None if self.ft is None else self.ft[:k].copy()}
 
 
 def standstill_cycles(robot, dt: float, settle_time: float) -> tuple[int, int]:
@@ -108,24 +114,24 @@ def rollout(sim, robot, controller: CartesianImpedance, skill: Skill, *, settle_
     # tactile pads: the engine's contacts on them, every cycle, for the sensor model
     pads = list(getattr(robot, "pads", {}).values()) if sim.supports("contacts_on") else []
     contacts = {link: [] for link in pads}
-    tau = np.empty(robot.dof)  # the commanded torques, reused: recorded every cycle
     skill.prepare(None if n_max is None else (np.arange(n_max) - n_pre) * dt)
+    sense, control = (_fused if sim.supports("control_state") else _plain)(sim, controller)
+    tau = np.empty(robot.dof)  # the commanded torques, reused: recorded every cycle
     # the per-cycle calls and buffers as locals (the buffers anew when they grow)
-    inputs, read, command, torque, step = sim.control_inputs, controller.read, skill.command, controller.torque, sim.step
-    observe, ft = skill.observe, sim.ft_wrench if buf.ft is not None else None
-    Q, DQ, TAU, POSE, JAC, FT = buf.q, buf.dq, buf.tau, buf.pose, buf.jac, buf.ft
+    command, step, observe = skill.command, sim.step, skill.observe
+    ft = sim.ft_wrench if buf.ft is not None else None
+    ROWS, FT = buf.rows, buf.ft
     k = 0
     while n_max is None or k < n_max:
         t = (k - n_pre) * dt
-        state = read(inputs())
+        state = sense()
         target = command(k, t, state)
         if target is None:
             break
         if k >= buf.n:
             buf.ensure(k)
-            Q, DQ, TAU, POSE, JAC, FT = buf.q, buf.dq, buf.tau, buf.pose, buf.jac, buf.ft
-        tau = torque(state, target, tau)
-        record_cycle(k, state.q, state.dq, tau, state.pose, state.J, Q, DQ, TAU, POSE, JAC)
+            ROWS, FT = buf.rows, buf.ft
+        control(k, state, target, tau, ROWS)
         step(tau)
         if ft is not None:
             FT[k] = ft()
@@ -133,10 +139,46 @@ def rollout(sim, robot, controller: CartesianImpedance, skill: Skill, *, settle_
             contacts[link].append(sim.contacts_on(link))
         observe(k, t)
         k += 1
-    buf.truncate(k)
-    return Recording(dt=dt, q=buf.q, dq=buf.dq, tau_cmd=buf.tau, pose=buf.pose, jacobian=buf.jac,
-                     calibration=slice(n_pre - n_cal, n_pre), record=slice(n_pre, k), ft=buf.ft,
+    return Recording(dt=dt, **buf.arrays(k), calibration=slice(n_pre - n_cal, n_pre), record=slice(n_pre, k),
                      extra={"contacts": contacts} if pads else {})
+
+
+def _fused(sim, controller: CartesianImpedance):
+    """(sense, control) of a Sim with the ``control_state`` hook, two compiled calls a
+    cycle: ``sense()`` the hook's state through ``kernel.measure`` (one ControlState whose
+    arrays are rewritten each cycle), ``control(k, state, target, tau, ROWS)`` the law
+    into ``tau`` and row k through ``kernel.act``."""
+    dof = len(controller.tau_max)
+    S = np.zeros(state_size(dof))
+    state = ControlState(*state_views(S, dof)[:5])
+    cfg, integ = controller.packed()
+    zero6, q_null, io = np.zeros(6), controller.q_null, sim.control_state
+
+    def sense():
+        q, dq, chain = io()
+        measure(q, dq, chain.fb, chain.ib, cfg, S)
+        return state
+
+    def control(k, state, target, tau, ROWS):
+        v, posture = target.velocity, target.posture
+        controller.saturated = act(k, S, cfg, integ, target.position, target.orientation, zero6 if v is None else v,
+                                   v is not None, q_null if posture is None else posture, tau, ROWS)
+    return sense, control
+
+
+def _plain(sim, controller: CartesianImpedance):
+    """(sense, control) of a Sim without the hook (e.g. a third-party engine): its
+    ``control_inputs`` through the controller's ``read``, then ``torque`` and
+    ``kernel.record_row``; the same law and rows as ``_fused``."""
+    inputs, read, torque = sim.control_inputs, controller.read, controller.torque
+
+    def sense():
+        return read(inputs())
+
+    def control(k, state, target, tau, ROWS):
+        torque(state, target, tau)
+        record_row(k, state.q, state.dq, tau, state.pose, state.J, ROWS)
+    return sense, control
 
 
 def trial_signals(rec: Recording, robot, model, rng: np.random.Generator,

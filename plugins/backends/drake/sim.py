@@ -189,16 +189,21 @@ class DrakeSim(SceneBodies, ContactQueries, PlantBuilder, DelegatedDynamics, Sim
         return np.concatenate((R_WJc @ F.translational(), R_WJc @ F.rotational()))
 
     def control_inputs(self):
-        """q and dq from the simulation's context; E's pose, the model's Jacobian and its
-        bias from the compiled chain model (``framework.control.chain``, one call): the
-        pose is the forward kinematics of the simulated state, exact because the model's
-        kinematics are the robot's (only its masses differ), with Drake's quaternion sign
-        (w >= 0). Asking the plant for the pose cost ~10 µs a cycle (Franka peg)."""
+        """q and dq from the simulation's context (``control_state``); E's pose, the
+        model's Jacobian and its bias from the compiled chain model
+        (``framework.control.chain``, one call): the pose is the forward kinematics of the
+        simulated state, exact because the model's kinematics are the robot's (only its
+        masses differ), with w >= 0 (Drake's sign). Asking the plant for the pose cost
+        ~10 µs a cycle (Franka peg)."""
+        q, dq, chain = self.control_state()
+        return (q, dq) + chain.control_queries(q, dq)
+
+    def control_state(self):
+        """(q, dq, chain): the arm state from the simulation's context and the model's
+        chain model."""
         self._ensure_built()
         x = self._ctx.get_discrete_state_vector().value()
-        q, dq = x[self._arm_q], x[self._arm_v]
-        pose, J, b = self.model.chain.control_queries(q, dq)
-        return q, dq, pose, J, b
+        return x[self._arm_q], x[self._arm_v], self.model.chain
 
     def pose(self, frame: str | None = None) -> np.ndarray:
         self._ensure_built()

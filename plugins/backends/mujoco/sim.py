@@ -254,31 +254,31 @@ class MuJoCoSim(SceneBodies, DelegatedDynamics, Sim):
     # -- sensing -------------------------------------------------------------------------
     def control_inputs(self):
         """(q, dq, pose of E, model J at E, model bias), new arrays each call: the state
-        and E's pose through views of the world's MjData made once per build
-        (``_control_views``), J and the bias from the model's compiled chain model
-        (``framework.control.chain``, one call)."""
+        of ``control_state`` copied, the rest from the model's compiled chain model
+        (``framework.control.chain``, one call; its pose is the forward kinematics of the
+        simulated state, the model's kinematics being the robot's, with w >= 0)."""
+        q, dq, chain = self.control_state()
+        q, dq = q.copy(), dq.copy()
+        return (q, dq) + chain.control_queries(q, dq)
+
+    def control_state(self):
+        """(q, dq, chain): views of the world's arm qpos/qvel, made once per build
+        (``_control_views``; MuJoCo updates them in place each step), and the model's
+        chain model."""
         if self._dirty:
             self._ensure_built()
         c = self._ci
         if c is None:
             c = self._ci = self._control_views()
-        qv, dqv, xpos, xquat = c
-        q, dq = qv.copy(), dqv.copy()
-        pose = np.empty(7)
-        pose[:3] = xpos
-        pose[3:6] = xquat[1:]
-        pose[6] = xquat[0]
-        J, b = self.model.chain.jacobian_and_bias(q, dq)
-        return q, dq, pose, J, b
+        return c
 
     def _control_views(self) -> tuple:
-        """For ``control_inputs``, made after each build: views of the world's arm
-        qpos/qvel and of E's position and quaternion."""
+        """For ``control_state``, made after each build: views of the world's arm
+        qpos/qvel, and the model's chain model."""
         d = self.d
         if not all(isinstance(v, slice) for v in (self._arm_q, self._arm_v)):
             raise ConfigError("mujoco: the robot's arm joints must have consecutive qpos/qvel addresses")
-        b = self._ee_body
-        return d.qpos[self._arm_q], d.qvel[self._arm_v], d.xpos[b], d.xquat[b]
+        return d.qpos[self._arm_q], d.qvel[self._arm_v], self.model.chain
 
     def ft_wrench(self) -> np.ndarray:
         """MuJoCo's force and torque sensors at a site on the ``ft_joint``'s child link

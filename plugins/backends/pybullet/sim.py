@@ -69,7 +69,6 @@ class PyBulletSim(SceneBodies, ArticulatedBodies, DelegatedDynamics, Sim):
         self._kin = RobotQueries(self._m, mbody, self._arm, self._fingers, movable, links, frames, robot.ee_frame)
         self._dyn = self._true  # the Dynamics queries of the Sim: the true robot
         self._ee = self._true.link_index(None)
-        self._ee_off = self._true._com_to_frame[self._ee]
         self.model = DynamicsModel(self._kin, self._perturb_model(mbody, seed), robot)
 
         keep = {links[n] for n in getattr(robot, "contact_links", links)}
@@ -158,19 +157,19 @@ class PyBulletSim(SceneBodies, ArticulatedBodies, DelegatedDynamics, Sim):
 
     # -- sensing -------------------------------------------------------------------------
     def control_inputs(self):
-        cid = self._c._client
-        st = p.getJointStates(self.body, self._arm, physicsClientId=cid)
-        q, dq = [x[0] for x in st], [x[1] for x in st]
-        ls = p.getLinkState(self.body, self._ee, computeForwardKinematics=1, physicsClientId=cid)
-        off = self._ee_off
-        if off is None:
-            pose = np.array(ls[0] + ls[1])
-        else:
-            pos, orn = p.multiplyTransforms(ls[0], ls[1], off[0], off[1], physicsClientId=cid)
-            pose = np.array(pos + orn)
-        q, dq = np.array(q), np.array(dq)
-        J, b = self.model.chain.jacobian_and_bias(q, dq)  # the model's, compiled (framework.control.chain)
-        return q, dq, pose, J, b
+        """(q, dq, pose of E, model J at E, model bias): the state of ``control_state``,
+        the rest from the model's compiled chain model (``framework.control.chain``, one
+        call): the pose is the forward kinematics of the simulated state, exact because
+        the model's kinematics are the robot's (only its masses differ), with w >= 0.
+        Asking pybullet for it (getLinkState, multiplyTransforms) cost ~5 µs a cycle."""
+        q, dq, chain = self.control_state()
+        return (q, dq) + chain.control_queries(q, dq)
+
+    def control_state(self):
+        """(q, dq, chain): the arm state now, new arrays (raw calls), and the model's
+        chain model."""
+        st = p.getJointStates(self.body, self._arm, physicsClientId=self._c._client)
+        return np.array([x[0] for x in st]), np.array([x[1] for x in st]), self.model.chain
 
     def ft_wrench(self) -> np.ndarray:
         """After the last step; pybullet reports it in the joint's (child link's) frame."""

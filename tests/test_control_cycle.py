@@ -1,0 +1,71 @@
+"""The compiled control cycle (framework.control.rollout with a Sim's ``control_state``
+hook, framework.control.kernel ``measure``/``act``) against the plain path a Sim without
+the hook runs (``control_inputs``, the controller's ``read``/``torque``, ``record_row``):
+the same torques and recorded rows on every engine, a control-point offset, a force
+limit, integral action, feed-forward and posture set-points included."""
+import importlib
+
+import numpy as np
+import pytest
+
+from framework.control import CartesianImpedance, Skill, Target, reach, rollout
+from framework.geometry import Q_DOWN, quat_about_z, quat_mul
+from framework.interfaces import Sim
+
+ENGINES = {"pybullet": ("plugins.backends.pybullet", "PyBulletBackend"),
+           "drake": ("plugins.backends.drake", "DrakeBackend"),
+           "mujoco": ("plugins.backends.mujoco", "MuJoCoBackend")}
+
+
+class _Moves(Skill):
+    """Stand on ``start``, then move 2 cm along x with a twist, the set-point's velocity
+    fed forward and a posture given every other cycle; records what the skill saw."""
+
+    phases = [["move", 0.0]]
+
+    def __init__(self, start, q_null):
+        self.start, self.q_null, self.seen = start, q_null, []
+
+    def command(self, k, t, state):
+        self.seen.append((state.q.copy(), state.pose.copy(), state.J.copy(), state.b.copy()))
+        if t < 0:
+            return Target(self.start[:3], self.start[3:])
+        s = min(t / 0.05, 1.0)
+        pos = self.start[:3] + [0.02 * s, 0.0, -0.01 * s]
+        v = np.array([0.4, 0.0, -0.2, 0.0, 0.0, 0.5]) if s < 1 else None
+        return Target(pos, quat_mul(quat_about_z(0.1 * s), Q_DOWN), v, self.q_null + 0.01 if k % 2 else None)
+
+
+def _run(backend, robot, plain: bool, monkeypatch):
+    with backend.create(robot, seed=3) as sim:
+        if plain:  # as a Sim without the hook (rollout asks ``supports``)
+            monkeypatch.setattr(sim, "supports", lambda m, s=sim: m != "control_state" and Sim.supports(s, m))
+        assert sim.supports("control_state") is not plain
+        start = np.concatenate((np.asarray(robot.work_point, float), Q_DOWN))
+        q0 = reach(sim.model, start, np.asarray(robot.home, float), robot, "test", start, "x")
+        sim.reset(q0)
+        ctl = CartesianImpedance(robot, sim.model, q0, offset=(0.0, 0.01, 0.02), force_limit=15.0,
+                                 integral=((1.0, 0.0, 2.0), (0.01, 0.01, 0.01), sim.timestep))
+        skill = _Moves(start, q0)
+        rec = rollout(sim, robot, ctl, skill, settle_time=0.02, duration=0.08)
+        monkeypatch.undo()
+        return rec, skill.seen, ctl
+
+
+@pytest.mark.parametrize("engine", sorted(ENGINES))
+def test_compiled_cycle_gives_the_plain_paths_torques_and_rows(engine, monkeypatch):
+    from plugins.robots.franka import Franka
+    mod, cls = ENGINES[engine]
+    backend = getattr(importlib.import_module(mod), cls)()
+    robot = Franka()
+    fused, seen_f, ctl_f = _run(backend, robot, False, monkeypatch)
+    plain, seen_p, ctl_p = _run(backend, robot, True, monkeypatch)
+    assert fused.q.shape == plain.q.shape and fused.q.shape[0] > 100
+    for name in ("q", "dq", "tau_cmd", "pose", "jacobian"):
+        a, b = getattr(fused, name), getattr(plain, name)
+        assert np.abs(a - b).max() <= 1e-12, f"{engine}: {name} differs by {np.abs(a - b).max():.2e}"
+    # what the skill saw each cycle: the same state (the fused one's arrays are reused)
+    for f, p in zip(seen_f, seen_p):
+        assert all(np.abs(x - y).max() <= 1e-12 for x, y in zip(f, p))
+    assert np.abs(ctl_f._int - ctl_p._int).max() <= 1e-12 and ctl_f._int[:, 3].any()  # integral state advanced
+    assert np.all(fused.pose[:, 6] >= 0)  # the recorded quaternion's sign (Recording contract)
