@@ -11,9 +11,11 @@ figure is the median of ``--reps`` runs, the configurations interleaved run by r
 
 Columns, per control cycle (µs; one cycle lasts 1 / the robot's control_rate):
   engine    ``sim.step`` (the engine stepping the commanded torques, all its sub-steps)
-  inputs    ``sim.control_inputs`` (state, pose, the model's Jacobian and bias: the
-            latter from the compiled chain model, framework/control/chain.py)
-  law       the controller's ``read`` + ``torque``
+  inputs    the state, pose, the model's Jacobian and bias (from the compiled chain
+            model, framework/control/chain.py): a Sim with the compiled cycle's hook
+            ``sim.control_state`` + ``kernel.measure``, otherwise ``sim.control_inputs``
+  law       the impedance law and the recorded row: ``kernel.act`` with the hook,
+            otherwise the controller's ``read`` + ``torque`` (the row then in loop)
   sensors   the in-loop sensor reads (``ft_wrench``, ``contacts_on``)
   signals   the robot's sensor model after the run (``robot.signals``: noise, the
             external-torque estimate from the model), per cycle
@@ -41,6 +43,7 @@ an empty trial cache) per engine, in a subprocess (``--experiment-only``: nothin
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import statistics
 import subprocess
@@ -108,14 +111,16 @@ def _instrumented(robot_name: str, backend_name: str, seed: int, cost: float) ->
     timer = _Timer()
     mod = sys.modules[type(task).__module__]
     real_rollout, real_create = mod.rollout, type(backend).create
+    ro = importlib.import_module("framework.control.rollout")  # the module (the package exports the function)
     from framework.control.impedance import CartesianImpedance
     real_read, real_torque = CartesianImpedance.read, CartesianImpedance.torque
+    real_measure, real_act = ro.measure, ro.act
     loop = {}
 
     def create(self, robot, seed=0):
         sim = real_create(self, robot, seed=seed)
-        for name, part in (("control_inputs", "inputs"), ("step", "engine"), ("ft_wrench", "sensors"),
-                           ("contacts_on", "sensors")):
+        for name, part in (("control_inputs", "inputs"), ("control_state", "inputs"), ("step", "engine"),
+                           ("ft_wrench", "sensors"), ("contacts_on", "sensors")):
             setattr(sim, name, timer.wrap(name, part, getattr(sim, name)))
         return sim
 
@@ -133,6 +138,7 @@ def _instrumented(robot_name: str, backend_name: str, seed: int, cost: float) ->
     mod.rollout, type(backend).create = rollout, create
     CartesianImpedance.read = timer.wrap("read", "law", real_read)
     CartesianImpedance.torque = timer.wrap("torque", "law", real_torque)
+    ro.measure, ro.act = timer.wrap("measure", "inputs", real_measure), timer.wrap("act", "law", real_act)
     try:
         t0 = time.thread_time()
         task.run(robot, backend, "success", seed)
@@ -140,6 +146,7 @@ def _instrumented(robot_name: str, backend_name: str, seed: int, cost: float) ->
     finally:
         mod.rollout, type(backend).create = real_rollout, real_create
         CartesianImpedance.read, CartesianImpedance.torque = real_read, real_torque
+        ro.measure, ro.act = real_measure, real_act
     n = loop["cycles"]
     tot = timer.total
     inner_calls = sum(c for k, c in timer.calls.items() if k != "signals")
