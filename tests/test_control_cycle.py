@@ -1,7 +1,8 @@
 """The compiled control cycle (framework.control.rollout with a Sim's ``control_state``
 hook, framework.control.kernel ``measure``/``act``) against the plain path a Sim without
 the hook runs (``control_inputs``, the controller's ``read``/``torque``, ``record_row``):
-the same torques and recorded rows on every engine, a control-point offset, a force
+the same torques and recorded rows, bit for bit, on every engine (through a Sim of
+"another maker" that forwards the contract without the hook), a control-point offset, a force
 limit, integral action, feed-forward and posture set-points included."""
 import importlib
 
@@ -36,10 +37,20 @@ class _Moves(Skill):
         return Target(pos, quat_mul(quat_about_z(0.1 * s), Q_DOWN), v, self.q_null + 0.01 if k % 2 else None)
 
 
-def _run(backend, robot, plain: bool, monkeypatch):
-    with backend.create(robot, seed=3) as sim:
-        if plain:  # as a Sim without the hook (rollout asks ``supports``)
-            monkeypatch.setattr(sim, "supports", lambda m, s=sim: m != "control_state" and Sim.supports(s, m))
+def _without_hook(sim):
+    """A Sim of another maker around ``sim``: the contract's abstract methods and the
+    attributes forwarded, no ``control_state`` (the contract's default)."""
+    def forward(name):
+        return lambda self, *a, **kw: getattr(self._inner, name)(*a, **kw)
+    cls = type("ThirdPartySim", (Sim,), {n: forward(n) for n in Sim.__abstractmethods__})
+    out = cls()
+    out._inner, out.timestep, out.robot, out.model = sim, sim.timestep, sim.robot, sim.model
+    return out
+
+
+def _run(backend, robot, plain: bool):
+    with backend.create(robot, seed=3) as engine:
+        sim = _without_hook(engine) if plain else engine
         assert sim.supports("control_state") is not plain
         start = np.concatenate((np.asarray(robot.work_point, float), Q_DOWN))
         q0 = reach(sim.model, start, np.asarray(robot.home, float), robot, "test", start, "x")
@@ -48,24 +59,24 @@ def _run(backend, robot, plain: bool, monkeypatch):
                                  integral=((1.0, 0.0, 2.0), (0.01, 0.01, 0.01), sim.timestep))
         skill = _Moves(start, q0)
         rec = rollout(sim, robot, ctl, skill, settle_time=0.02, duration=0.08)
-        monkeypatch.undo()
         return rec, skill.seen, ctl
 
 
 @pytest.mark.parametrize("engine", sorted(ENGINES))
-def test_compiled_cycle_gives_the_plain_paths_torques_and_rows(engine, monkeypatch):
+def test_compiled_cycle_gives_the_plain_paths_torques_and_rows(engine):
     from plugins.robots.franka import Franka
     mod, cls = ENGINES[engine]
     backend = getattr(importlib.import_module(mod), cls)()
     robot = Franka()
-    fused, seen_f, ctl_f = _run(backend, robot, False, monkeypatch)
-    plain, seen_p, ctl_p = _run(backend, robot, True, monkeypatch)
+    fused, seen_f, ctl_f = _run(backend, robot, False)
+    plain, seen_p, ctl_p = _run(backend, robot, True)
     assert fused.q.shape == plain.q.shape and fused.q.shape[0] > 100
     for name in ("q", "dq", "tau_cmd", "pose", "jacobian"):
         a, b = getattr(fused, name), getattr(plain, name)
-        assert np.abs(a - b).max() <= 1e-12, f"{engine}: {name} differs by {np.abs(a - b).max():.2e}"
+        # the same compiled law on the same numbers: bit for bit (measured: 0.0 on all three)
+        assert np.array_equal(a, b), f"{engine}: {name} differs by {np.abs(a - b).max():.2e}"
     # what the skill saw each cycle: the same state (the fused one's arrays are reused)
     for f, p in zip(seen_f, seen_p):
-        assert all(np.abs(x - y).max() <= 1e-12 for x, y in zip(f, p))
-    assert np.abs(ctl_f._int - ctl_p._int).max() <= 1e-12 and ctl_f._int[:, 3].any()  # integral state advanced
+        assert all(np.array_equal(x, y) for x, y in zip(f, p))
+    assert np.array_equal(ctl_f._int, ctl_p._int) and ctl_f._int[:, 3].any()  # integral state advanced
     assert np.all(fused.pose[:, 6] >= 0)  # the recorded quaternion's sign (Recording contract)
