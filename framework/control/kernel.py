@@ -1,6 +1,8 @@
 """The per-cycle arithmetic of the Cartesian impedance controller and of the rollout's
 recording, compiled with numba: the law of framework.control.impedance (see its
-docstring for the equations, frames and units) on 6 x dof matrices and short vectors.
+docstring for the equations, frames and units) on 6 x dof matrices and short vectors,
+and the fused control cycle of framework.control.rollout (``measure``: the state and the
+chain model's pose, J and bias; ``act``: the law and the recorded row).
 
 Why compiled: at 1 kHz the law is ~30 small-array numpy operations and a 6 x 6 solve per
 cycle, each costing 0.5-2 µs of numpy call overhead for a few dozen flops (measured with
