@@ -236,13 +236,16 @@ class Sim(Dynamics):
         simulated end-effector pose (7,) in B with the quaternion's w >= 0, *model*
         Jacobian (6, dof) at the end effector, *model* bias torques C dq + g in N m)."""
 
-    def control_state(self) -> tuple[np.ndarray, np.ndarray, object]:
+    def control_state(self) -> tuple:
         """Optional hook of the compiled control cycle (framework.control.rollout): (q
-        rad, dq rad/s, chain) with q, dq (dof,) float64 contiguous arrays of the arm
-        state now (they may be views of the engine's state, read before the next
-        ``step``) and ``chain`` the model's ``framework.control.chain.ChainModel``, whose
-        forward kinematics at (q, dq) give the end-effector pose (w >= 0), J and bias
-        that ``control_inputs`` returns. A Sim without it runs ``control_inputs``."""
+        rad, dq rad/s, chain, pose) with q, dq (dof,) float64 contiguous arrays of the
+        arm state now (they may be views of the engine's state, read before the next
+        ``step``), ``chain`` the model's ``framework.control.chain.ChainModel`` (J and
+        bias at (q, dq)) and ``pose`` None (E's pose is the chain's forward kinematics,
+        the model's kinematics being the robot's) or the engine's (position (3,) m,
+        scalar-first quaternion (w, x, y, z)) float64 arrays, e.g. views of its state:
+        what ``control_inputs`` returns, the quaternion with w >= 0. A Sim without it
+        runs ``control_inputs``."""
         self._unsupported("control_state")
 
     @abstractmethod

@@ -165,10 +165,17 @@ def check_stepping(backend: Backend, robot: Robot) -> None:
         assert pose[6] >= 0 and np.allclose(pose, ref, atol=1e-9), (
             f"{name}: control_inputs' pose differs from pose() or has w < 0")
         if sim.supports("control_state"):  # the compiled cycle's hook: the same state and model
-            hq, hdq, chain = sim.control_state()
+            hq, hdq, chain, hpose = sim.control_state()
             assert np.array_equal(hq, cq) and np.array_equal(hdq, cdq), f"{name}: control_state differs from control_inputs"
-            assert all(np.array_equal(a, c) for a, c in zip(chain.control_queries(hq, hdq), (pose, J, b))), (
+            ref = chain.control_queries(hq, hdq)
+            assert np.array_equal(ref[1], J) and np.array_equal(ref[2], b), (
                 f"{name}: control_state's chain model differs from control_inputs'")
+            if hpose is not None:  # the engine's pose, scalar-first quaternion
+                ref = np.concatenate((hpose[0], hpose[1][1:], hpose[1][:1]))
+                ref *= np.where(np.arange(7) < 3, 1.0, 1.0 if ref[6] >= 0 else -1.0)
+            else:
+                ref = ref[0]
+            assert np.array_equal(ref, pose), f"{name}: control_state's pose differs from control_inputs'"
         assert np.allclose(pose[:3], sim.fk(q0)[:3], atol=1e-6), f"{name}: pose() differs from fk of the state"
         assert np.allclose(J, sim.model.jacobian(q0), atol=1e-9), f"{name}: control_inputs' J is not the model's"
         assert np.allclose(b, sim.model.bias_torques(q0, dq0), atol=1e-9 * (1 + np.abs(b).max())), (

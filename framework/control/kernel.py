@@ -204,20 +204,40 @@ def _cfg(cfg, n):
 
 
 @njit(cache=True)
-def measure(q_src, dq_src, fb, ib, cfg, S):
-    """The measured state of one cycle into ``S``: q, dq copied from the engine's
-    ``q_src``, ``dq_src`` (rad, rad/s), the pose, J and bias of the chain model (``fb``,
-    ``ib``: ``ChainModel.fb``, ``.ib``) at E, then moved to the control point."""
+def _measure(q_src, dq_src, fb, ib, cfg, S, p_src, quat_src, engine_pose):
     n = q_src.shape[0]
     q, dq, pose, J, b, pose_E, J_E = state_views(S, n)
     for c in range(n):
         q[c] = q_src[c]
         dq[c] = dq_src[c]
+    jacobian_and_bias(q, dq, fb, ib, pose_E, J_E, b)
+    if engine_pose:  # (x, y, z, w) from the scalar-first quaternion, w >= 0
+        s = -1.0 if quat_src[0] < 0.0 else 1.0
+        for i in range(3):
+            pose_E[i] = p_src[i]
+            pose_E[3 + i] = s * quat_src[1 + i]
+        pose_E[6] = s * quat_src[0]
     if cfg[0] != 0.0:
-        jacobian_and_bias(q, dq, fb, ib, pose_E, J_E, b)
         shift_point(pose_E, J_E, cfg[1:4], pose, J)
     else:
-        jacobian_and_bias(q, dq, fb, ib, pose, J, b)
+        pose[:] = pose_E
+        J[:, :] = J_E
+
+
+@njit(cache=True)
+def measure(q_src, dq_src, fb, ib, cfg, S):
+    """The measured state of one cycle into ``S``: q, dq copied from the engine's
+    ``q_src``, ``dq_src`` (rad, rad/s), the pose, J and bias of the chain model (``fb``,
+    ``ib``: ``ChainModel.fb``, ``.ib``) at E, then moved to the control point."""
+    _measure(q_src, dq_src, fb, ib, cfg, S, q_src, q_src, False)
+
+
+@njit(cache=True)
+def measure_at(q_src, dq_src, fb, ib, cfg, S, p_src, quat_src):
+    """``measure`` with E's pose from the engine: position ``p_src`` (3,) m and the
+    scalar-first quaternion ``quat_src`` (w, x, y, z) in B, stored as (x, y, z, w) with
+    w >= 0 (q and -q are the same rotation; the law's rotation error is sign-free)."""
+    _measure(q_src, dq_src, fb, ib, cfg, S, p_src, quat_src, True)
 
 
 @njit(cache=True)

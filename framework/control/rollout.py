@@ -12,7 +12,8 @@ joint (robots with ``ft_joint``) and the engine's contacts on the robot's tactil
 
 Before the loop, ``skill.prepare`` (the times of the cycles). Each cycle, in this order:
 the measured state (a Sim with the ``control_state`` hook: the arm state it exposes and
-the chain model's pose, J and bias in one compiled call, ``kernel.measure``; otherwise
+the chain model's pose (or the engine's, where the hook gives it), J and bias in one
+compiled call, ``kernel.measure``; otherwise
 the Sim's ``control_inputs()`` and the controller's ``read``); ``skill.command(k, t,
 state)`` (the skill may act on its scene here: mechanism forces, grasps) returns the
 Target or None to end; the controller's torque and the recorded row (one compiled call,
@@ -30,7 +31,7 @@ from typing import Sequence
 import numpy as np
 
 from framework.control.impedance import CartesianImpedance, ControlState, Target
-from framework.control.kernel import act, measure, record_row, row_width, state_size, state_views
+from framework.control.kernel import act, measure, measure_at, record_row, row_width, state_size, state_views
 from framework.errors import UnsupportedError
 from framework.interfaces import Recording
 from framework.geometry import quat_to_matrix
@@ -155,8 +156,11 @@ def _fused(sim, controller: CartesianImpedance):
     zero6, q_null, io = np.zeros(6), controller.q_null, sim.control_state
 
     def sense():
-        q, dq, chain = io()
-        measure(q, dq, chain.fb, chain.ib, cfg, S)
+        q, dq, chain, pose = io()
+        if pose is None:
+            measure(q, dq, chain.fb, chain.ib, cfg, S)
+        else:
+            measure_at(q, dq, chain.fb, chain.ib, cfg, S, pose[0], pose[1])
         return state
 
     def control(k, state, target, tau, ROWS):

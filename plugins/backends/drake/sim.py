@@ -195,15 +195,15 @@ class DrakeSim(SceneBodies, ContactQueries, PlantBuilder, DelegatedDynamics, Sim
         simulated state, exact because the model's kinematics are the robot's (only its
         masses differ), with w >= 0 (Drake's sign). Asking the plant for the pose cost
         ~10 µs a cycle (Franka peg)."""
-        q, dq, chain = self.control_state()
+        q, dq, chain, _ = self.control_state()
         return (q, dq) + chain.control_queries(q, dq)
 
     def control_state(self):
-        """(q, dq, chain): the arm state from the simulation's context and the model's
-        chain model."""
+        """(q, dq, chain, None): the arm state from the simulation's context and the
+        model's chain model, whose forward kinematics give E's pose."""
         self._ensure_built()
         x = self._ctx.get_discrete_state_vector().value()
-        return x[self._arm_q], x[self._arm_v], self.model.chain
+        return x[self._arm_q], x[self._arm_v], self.model.chain, None
 
     def pose(self, frame: str | None = None) -> np.ndarray:
         self._ensure_built()

@@ -254,17 +254,20 @@ class MuJoCoSim(SceneBodies, DelegatedDynamics, Sim):
     # -- sensing -------------------------------------------------------------------------
     def control_inputs(self):
         """(q, dq, pose of E, model J at E, model bias), new arrays each call: the state
-        of ``control_state`` copied, the rest from the model's compiled chain model
-        (``framework.control.chain``, one call; its pose is the forward kinematics of the
-        simulated state, the model's kinematics being the robot's, with w >= 0)."""
-        q, dq, chain = self.control_state()
+        and E's pose of ``control_state`` copied (the quaternion with w >= 0), J and the
+        bias from the model's compiled chain model (``framework.control.chain``)."""
+        q, dq, chain, (xpos, xquat) = self.control_state()
         q, dq = q.copy(), dq.copy()
-        return (q, dq) + chain.control_queries(q, dq)
+        pose, J, b = chain.control_queries(q, dq)
+        s = -1.0 if xquat[0] < 0 else 1.0
+        pose[:3], pose[3:6], pose[6] = xpos, s * xquat[1:], s * xquat[0]
+        return q, dq, pose, J, b
 
     def control_state(self):
-        """(q, dq, chain): views of the world's arm qpos/qvel, made once per build
-        (``_control_views``; MuJoCo updates them in place each step), and the model's
-        chain model."""
+        """(q, dq, chain, (position, quaternion w-first) of E): views of the world's arm
+        qpos/qvel and of E's xpos/xquat, made once per build (``_control_views``;
+        MuJoCo updates them in place each step; ``step`` brings the poses to the new
+        state), and the model's chain model."""
         if self._dirty:
             self._ensure_built()
         c = self._ci
@@ -273,12 +276,12 @@ class MuJoCoSim(SceneBodies, DelegatedDynamics, Sim):
         return c
 
     def _control_views(self) -> tuple:
-        """For ``control_state``, made after each build: views of the world's arm
-        qpos/qvel, and the model's chain model."""
+        """For ``control_state``, made after each build."""
         d = self.d
         if not all(isinstance(v, slice) for v in (self._arm_q, self._arm_v)):
             raise ConfigError("mujoco: the robot's arm joints must have consecutive qpos/qvel addresses")
-        return d.qpos[self._arm_q], d.qvel[self._arm_v], self.model.chain
+        b = self._ee_body
+        return d.qpos[self._arm_q], d.qvel[self._arm_v], self.model.chain, (d.xpos[b], d.xquat[b])
 
     def ft_wrench(self) -> np.ndarray:
         """MuJoCo's force and torque sensors at a site on the ``ft_joint``'s child link

@@ -162,14 +162,14 @@ class PyBulletSim(SceneBodies, ArticulatedBodies, DelegatedDynamics, Sim):
         call): the pose is the forward kinematics of the simulated state, exact because
         the model's kinematics are the robot's (only its masses differ), with w >= 0.
         Asking pybullet for it (getLinkState, multiplyTransforms) cost ~5 µs a cycle."""
-        q, dq, chain = self.control_state()
+        q, dq, chain, _ = self.control_state()
         return (q, dq) + chain.control_queries(q, dq)
 
     def control_state(self):
-        """(q, dq, chain): the arm state now, new arrays (raw calls), and the model's
-        chain model."""
+        """(q, dq, chain, None): the arm state now, new arrays (raw calls), and the
+        model's chain model, whose forward kinematics give E's pose."""
         st = p.getJointStates(self.body, self._arm, physicsClientId=self._c._client)
-        return np.array([x[0] for x in st]), np.array([x[1] for x in st]), self.model.chain
+        return np.array([x[0] for x in st]), np.array([x[1] for x in st]), self.model.chain, None
 
     def ft_wrench(self) -> np.ndarray:
         """After the last step; pybullet reports it in the joint's (child link's) frame."""
