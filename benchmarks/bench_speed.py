@@ -13,7 +13,8 @@ Columns, per control cycle (µs; one cycle lasts 1 / the robot's control_rate):
   engine    ``sim.step`` (the engine stepping the commanded torques, all its sub-steps)
   inputs    the state, pose, the model's Jacobian and bias (from the compiled chain
             model, framework/control/chain.py): a Sim with the compiled cycle's hook
-            ``sim.control_state`` + ``kernel.measure``, otherwise ``sim.control_inputs``
+            ``sim.control_state`` + ``kernel.measure`` (``measure_at``), otherwise
+            ``sim.control_inputs``
   law       the impedance law and the recorded row: ``kernel.act`` with the hook,
             otherwise the controller's ``read`` + ``torque`` (the row then in loop)
   sensors   the in-loop sensor reads (``ft_wrench``, ``contacts_on``)
@@ -114,7 +115,7 @@ def _instrumented(robot_name: str, backend_name: str, seed: int, cost: float) ->
     ro = importlib.import_module("framework.control.rollout")  # the module (the package exports the function)
     from framework.control.impedance import CartesianImpedance
     real_read, real_torque = CartesianImpedance.read, CartesianImpedance.torque
-    real_measure, real_act = ro.measure, ro.act
+    real_measure, real_measure_at, real_act = ro.measure, ro.measure_at, ro.act
     loop = {}
 
     def create(self, robot, seed=0):
@@ -138,7 +139,9 @@ def _instrumented(robot_name: str, backend_name: str, seed: int, cost: float) ->
     mod.rollout, type(backend).create = rollout, create
     CartesianImpedance.read = timer.wrap("read", "law", real_read)
     CartesianImpedance.torque = timer.wrap("torque", "law", real_torque)
-    ro.measure, ro.act = timer.wrap("measure", "inputs", real_measure), timer.wrap("act", "law", real_act)
+    ro.measure, ro.measure_at = timer.wrap("measure", "inputs", real_measure), timer.wrap("measure_at", "inputs",
+                                                                                         real_measure_at)
+    ro.act = timer.wrap("act", "law", real_act)
     try:
         t0 = time.thread_time()
         task.run(robot, backend, "success", seed)
@@ -146,7 +149,7 @@ def _instrumented(robot_name: str, backend_name: str, seed: int, cost: float) ->
     finally:
         mod.rollout, type(backend).create = real_rollout, real_create
         CartesianImpedance.read, CartesianImpedance.torque = real_read, real_torque
-        ro.measure, ro.act = real_measure, real_act
+        ro.measure, ro.measure_at, ro.act = real_measure, real_measure_at, real_act
     n = loop["cycles"]
     tot = timer.total
     inner_calls = sum(c for k, c in timer.calls.items() if k != "signals")
