@@ -306,7 +306,10 @@ def check_ft_sensor(backend: Backend, robot: Robot) -> None:
             for _ in range(max(2, int(round(0.01 / sim.timestep)))):
                 q, dq = sim.state()
                 load = sim.jacobian(q)[:3].T @ np.array((0.0, 0.0, mass * 9.81)) if payload else 0.0
-                sim.step(sim.bias_torques(q, dq) + load + 100.0 * (q0 - q) - 10.0 * dq)
+                # a PD through the mass matrix (computed torque, 100 1/s^2 and 20 1/s): joint
+                # gains of 100 N m/rad and 10 N m s/rad drove the PR2's light wrist unstable at
+                # 1 ms steps (the F/T reading grew 4-5x a step from ~7 ms on)
+                sim.step(sim.bias_torques(q, dq) + load + sim.mass_matrix(q) @ (100.0 * (q0 - q) - 20.0 * dq))
             w = sim.ft_wrench()
             assert w.shape == (6,) and np.all(np.isfinite(w)), f"{name}: ft_wrench must give a finite (6,) wrench"
             readings.append(w)
