@@ -50,6 +50,15 @@ def rot_error(q_des, q) -> np.ndarray:
     return 2.0 * e[:3]
 
 
+def rpy_matrix(rpy) -> np.ndarray:
+    """URDF roll-pitch-yaw (rad) as a rotation matrix: R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
 def quat_to_matrix(q) -> np.ndarray:
     """(3, 3) rotation matrix of a unit quaternion (x, y, z, w)."""
     x, y, z, w = q

@@ -39,6 +39,7 @@ import numpy as np
 from numba import njit
 
 from framework.errors import ConfigError
+from framework.geometry import rpy_matrix
 from framework.interfaces import Dynamics
 
 #: gravity in B, m/s^2 (the engines' setting)
@@ -343,15 +344,6 @@ def mass_matrix(q, fb, ib, M):
 
 
 # -- the URDF and the composite bodies -----------------------------------------------------
-def _rpy_matrix(rpy) -> np.ndarray:
-    """URDF rpy (rad): R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    r, p_, y = rpy
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p_), math.sin(p_), math.cos(y), math.sin(y)
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
-
-
 def _origin(el) -> tuple[np.ndarray, np.ndarray]:
     """(R (3, 3), p (3,)) of an element's ``<origin>`` (identity where there is none)."""
     o = None if el is None else el.find("origin")
@@ -359,7 +351,7 @@ def _origin(el) -> tuple[np.ndarray, np.ndarray]:
         return np.eye(3), np.zeros(3)
     xyz = [float(x) for x in o.get("xyz", "0 0 0").split()]
     rpy = [float(x) for x in o.get("rpy", "0 0 0").split()]
-    return _rpy_matrix(rpy), np.array(xyz)
+    return rpy_matrix(rpy), np.array(xyz)
 
 
 def _axis_motion(axis, jtype: str, value: float) -> tuple[np.ndarray, np.ndarray]:

@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from framework.geometry import rpy_matrix
 from plugins.robots.urdf_writer import MODELS_DIR, fmt, fmt_vec, principal_axes, rpy_of
 
 
@@ -66,14 +67,6 @@ def source_urdf(robot: str) -> str:
 # ---------------------------------------------------------------------------------------
 # rigid-body helpers
 # ---------------------------------------------------------------------------------------
-def rpy_matrix(rpy) -> np.ndarray:
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
-
-
 def _floats(text: str | None, n: int = 3) -> tuple[float, ...]:
     return tuple(float(x) for x in text.split()) if text else (0.0,) * n
 
