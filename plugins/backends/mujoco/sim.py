@@ -152,6 +152,8 @@ class MuJoCoSim(SceneBodies, DelegatedDynamics, Sim):
         self._finger_qa = np.array([m.jnt_qposadr[j] for j in fj], dtype=int)
         self._finger_va = np.array([m.jnt_dofadr[j] for j in fj], dtype=int)
         self._ee_body = self._robot_body(None)
+        # the arm's applied forces as a view (``step``), where the arm's dofs are consecutive
+        self._arm_qfrc = self.d.qfrc_applied[self._arm_v] if isinstance(self._arm_v, slice) else None
         self._robot_bodies = set()
         root = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, self._true.m.body(1).name)
         for b in range(m.nbody):
@@ -202,13 +204,19 @@ class MuJoCoSim(SceneBodies, DelegatedDynamics, Sim):
         return self.d.qpos[self._arm_q].copy(), self.d.qvel[self._arm_v].copy()
 
     def step(self, tau) -> None:
-        self._ensure_built()
+        if self._dirty:
+            self._ensure_built()
         m, d = self.m, self.d
-        d.qfrc_applied[self._arm_v] = tau
-        for i, t in self._scene_tau.items():
-            d.qfrc_applied[i] = t
-        for _ in range(self.substeps):
-            mujoco.mj_step(m, d)
+        # the arm's applied forces through a view made once per build (``_index``): an
+        # MjData attribute and a slice assignment cost ~1.4 µs a cycle, the copy 0.2 µs
+        if self._arm_qfrc is not None:
+            np.copyto(self._arm_qfrc, tau)
+        else:
+            d.qfrc_applied[self._arm_v] = tau
+        if self._scene_tau:
+            for i, t in self._scene_tau.items():
+                d.qfrc_applied[i] = t
+        mujoco.mj_step(m, d, self.substeps)
         # mj_step leaves the link poses of the state before its integration: bring them to
         # the new state (poses then agree with ``state``; contacts and sensors stay the step's)
         mujoco.mj_kinematics(m, d)
