@@ -1,4 +1,6 @@
-"""Figures that are part of a result: the confusion matrix (of every protocol) and TPEM's hose."""
+"""Figures that are part of a result: the confusion matrix (of every protocol), TPEM's hose,
+a labelled heat map of rows over time (e.g. CITR's task fingerprints) and panels of
+overlaid histograms (e.g. CITR's per-class accuracies over rotations, the paper's Fig. 7)."""
 from __future__ import annotations
 
 from typing import Sequence
@@ -60,6 +62,65 @@ def heatmap_figure(grid: np.ndarray, rows: Sequence, columns: Sequence, row_labe
     ax.set_ylabel(row_label)
     ax.set_title(title)
     fig.colorbar(im, ax=ax)
+    fig.tight_layout()
+    return fig
+
+
+def labelled_heatmap(values: np.ndarray, rows: Sequence[str], extent: tuple[float, float] | None = None, *,
+                     xlabel: str = "time (s)", colorbar_label: str = "", vmin: float | None = None,
+                     vmax: float | None = None, cmap: str = "coolwarm", title: str = "", ax=None):
+    """A matrix ``values`` (k, n) drawn as an image, one labelled row per ``rows`` entry
+    (top to bottom), its columns spread evenly over ``extent`` = (start, end) on the x
+    axis (e.g. seconds; None: column index), with a colour bar. Draws into ``ax`` where
+    given, else into a new figure; returns the figure."""
+    values = np.asarray(values, float)
+    if values.ndim != 2 or values.shape[0] != len(rows):
+        raise ValueError(f"labelled_heatmap: values must be (len(rows)={len(rows)}, n), got {values.shape}")
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7.0, 0.28 * len(rows) + 1.6))
+    else:
+        fig = ax.figure
+    n = values.shape[1]
+    x0, x1 = (-0.5, n - 0.5) if extent is None else (float(extent[0]), float(extent[1]))
+    im = ax.imshow(values, cmap=cmap, vmin=vmin, vmax=vmax, aspect="auto", interpolation="nearest",
+                   extent=(x0, x1, len(rows) - 0.5, -0.5))
+    ax.set_yticks(range(len(rows)), list(rows), fontsize=8)
+    ax.set_xlabel(xlabel)
+    ax.set_title(title)
+    fig.colorbar(im, ax=ax, label=colorbar_label)
+    if len(fig.axes) == 2:
+        fig.tight_layout()
+    return fig
+
+
+def histograms_figure(panels: dict, bins: int = 50, value_range: tuple[float, float] | None = None,
+                      xlabel: str = "", ylabel: str = "count", title: str = "", ncols: int = 4):
+    """Panels of overlaid histograms: ``panels`` maps a panel title to {series name:
+    values}; every series is drawn with ``bins`` bins over ``value_range`` (None: each
+    panel's data range), series in the same colours in every panel; returns the figure."""
+    names = list(panels)
+    if not names:
+        raise ValueError("histograms_figure: no panels")
+    ncols = max(1, min(ncols, len(names)))
+    nrows = int(np.ceil(len(names) / ncols))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.2 * ncols, 2.4 * nrows + 0.6), squeeze=False)
+    colours = ["tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple"]
+    for i, name in enumerate(names):
+        ax = axes[i // ncols][i % ncols]
+        for j, (series, vals) in enumerate(panels[name].items()):
+            vals = np.asarray(vals, float)
+            vals = vals[np.isfinite(vals)]
+            ax.hist(vals, bins=bins, range=value_range, color=colours[j % len(colours)], alpha=0.6, label=series)
+        ax.set_title(str(name), fontsize=9)
+        ax.set_xlabel(xlabel, fontsize=8)
+        ax.set_ylabel(ylabel, fontsize=8)
+        ax.tick_params(labelsize=7)
+        if value_range is not None:
+            ax.set_xlim(*value_range)
+    for i in range(len(names), nrows * ncols):
+        axes[i // ncols][i % ncols].axis("off")
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle(title)
     fig.tight_layout()
     return fig
 
