@@ -272,7 +272,7 @@ def test_stream_equals_batch(params):
     feat = CITR(**params).fit([trial])
     x = feat.transform(trial)
     stream = feat.stream(trial)
-    assert stream.columns[:len(feat.columns_) - len(feat.scalars)] == x.columns[:len(stream.columns) - len(feat.scalars)]
+    assert stream.columns == x.columns == feat.columns_
     sig = {k: np.array(v) for k, v in trial.signals.items()}
     for rep in range(2):  # reset starts a new trial
         rows = np.array([stream.update(t, pose=sig["pose_B_E"][i], wrench=sig["wrench_B"][i],
@@ -294,7 +294,10 @@ def test_wrench_only_logs_use_f_and_tau(caplog):
     np.testing.assert_allclose(x.values[:, 0], np.sum(full["wrench_B"][:, :3] ** 2, axis=1))
     # a trial set that mixes both: the vectors every trial has
     assert CITR().fit([full, wrench_only]).vectors_ == ("f", "t")
-    assert CITR().fit([full]).vectors_ == ("v", "w", "f", "t")
+    feat = CITR().fit([full])
+    assert feat.vectors_ == ("v", "w", "f", "t")
+    assert feat.fit([wrench_only]).vectors_ == ("f", "t")  # a new fit decides afresh
+    assert feat.requires == ("wrench_B",)
     with pytest.raises(ConfigError, match="pose_B_E"):
         CITR(vectors=["v", "f"]).transform(wrench_only)
 

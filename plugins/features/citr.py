@@ -574,22 +574,24 @@ class CITRStream:
     sample's time (s) and the signals its vectors need, ``pose`` (7,) = ``pose_B_E``,
     ``wrench`` (6,) = ``wrench_B``, ``twist`` (6,) = ``twist_B``, ``scalars`` (s,)
     (float64 arrays; other array-likes are converted), and returns its feature row (k,),
-    a new array equal to the row of ``CITR.transform`` (period None). The velocity state
-    (previous pose, low-pass) carries over between calls; ``reset`` starts a new trial.
+    a new array equal to the row of ``CITR.transform`` (period None). ``vectors`` are
+    used in the order v, w, f, t, p; ``scalars`` names the scalars (the last columns).
+    The velocity state (previous pose, low-pass) carries over between calls; ``reset``
+    starts a new trial.
     A missing signal, a wrong shape, NaN/inf or a time that does not increase raises
     InvalidInput naming the channel. The arithmetic and the checks are one compiled
     call (``_step``)."""
 
     def __init__(self, vectors: Sequence[str], velocity: str = "pose", smoothing: float | None = None,
-                 n_scalars: int = 0, origin=None):
+                 scalars: Sequence[str] = (), origin=None):
         self.vectors = tuple(v for v in VECTORS if v in _check_vectors(vectors))
         twist = velocity == "twist"
         vel = bool({"v", "w"} & set(self.vectors))
         self._needs_pose = "p" in self.vectors or (vel and not twist)
         self._needs_wrench = bool({"f", "t"} & set(self.vectors))
         self._needs_twist = vel and twist
-        self.n_scalars = int(n_scalars)
-        self.columns = row_names(self.vectors, ascii=True) + tuple(f"s{i}" for i in range(self.n_scalars))
+        self.n_scalars = len(scalars)
+        self.columns = row_names(self.vectors, ascii=True) + tuple(scalars)
         self._k = len(self.columns)
         cfg = np.zeros(_STATE)
         cfg[_TWIST] = float(twist)
@@ -650,7 +652,8 @@ class CITR(Feature):
     """Sequence feature (N, m(m+1)/2 + s): CITR's invariant x = vec(triu(Zᵀ Z)) of the
     end-effector vectors ``vectors`` (subset of v, w, f, t, p; None: f, t and, where the
     trial has its velocity source, v, w), then the one-column signals ``scalars``.
-    Columns 'v.v', 'v.w', ..., 't.t' (``row_names(vectors, ascii=True)``), then the
+    Z's columns are in the order v, w, f, t, p whatever the order of ``vectors``;
+    columns 'v.v', 'v.w', ..., 't.t' (``row_names(vectors, ascii=True)``), then the
     scalars' names. ``velocity``: 'pose' (differences of pose_B_E) or 'twist' (the
     trial's twist_B); ``smoothing`` (s): causal low-pass of v, w; ``period`` (s):
     resample x linearly onto 0, period, ... (None keeps the samples; only then the
@@ -705,6 +708,7 @@ class CITR(Feature):
         (``columns_``); logs them."""
         self.validate()
         trials = list(trials)
+        self.__dict__.pop("vectors_", None)  # a new fit decides afresh
         if self.vectors is not None:
             vecs = tuple(v for v in VECTORS if v in self.vectors)
         else:
@@ -818,4 +822,4 @@ class CITR(Feature):
             if trial is None:
                 raise ConfigError("citr.stream: vector p needs origin= (the task object's position in B) or a trial")
             origin = self._origin(trial)
-        return CITRStream(vecs, self.velocity, self.smoothing, len(self.scalars), origin)
+        return CITRStream(vecs, self.velocity, self.smoothing, tuple(self.scalars), origin)
