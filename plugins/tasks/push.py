@@ -10,19 +10,26 @@ Skill
     cylinder of the same radius, ``sensor_height`` long), both static. The skill frame S
     has its origin at the believed centre of the cap top (``position``, default the
     robot's ``work_point``), z_S along the push, into the surface (= -n, n the cap's
-    outward normal) and x_S = R_y(phi) x_B.
+    outward normal), x_S = R_x(xi) R_y(phi) x_B (= x_B at xi = phi = 0).
 
-    Contact angles (rad; the paper's Table III uses 0 and +-45 degrees):
-        phi   the surface's tilt: the cap's axis n = R_y(phi) z_B, i.e. the surface is
-              turned by phi about y_B (phi > 0 tips the normal towards +x_B). The push
-              follows n, so phi turns the contact force in B: f = F n.
-        xi    the tool's tilt relative to the surface normal: E is turned by xi about
-              x_S, R_BE = R_BS R_x(xi), so the tool's axis z_E makes the angle xi with
-              the push direction z_S. The set-point still moves along z_S (a sphere
-              touches the surface at the point below its centre whatever its axis), so
-              xi does not turn the force but gives it a lever arm about E: the moment
-              about E is m = tool_offset z_E x f, |m| = tool_offset F |sin xi|, along
-              +x_S for xi > 0 (zero at xi = 0).
+    Contact angles (rad; the paper's Table III uses 0 and +-45 degrees): the robot holds
+    the tool pointing straight down (E's orientation Q_DOWN: z_E = -z_B, x_E = x_B) at
+    every angle, and the surface is tilted under it, so that the tool's axis makes the
+    angle with the surface normal and the push (the set-point's motion, along z_S)
+    follows the normal:
+        xi    the tilt in the y_B-z_B plane: the surface turned by xi about x_B;
+        phi   the tilt in the x_B-z_B plane: the surface turned by phi about y_B;
+    the cap's outward normal is n = R_x(xi) R_y(phi) z_B (xi > 0 tips it towards -y_B,
+    phi > 0 towards +x_B). The contact force then turns with n: f = F n in B. The tool's
+    axis being tilted against n, the force has a lever arm about E: the moment about E is
+    m = tool_offset z_E x f = -tool_offset F (z_B x n), for (xi, 0) -tool_offset F sin(xi)
+    x_B, for (0, phi) -tool_offset F sin(phi) y_B (zero at 0, 0). The tool's orientation is
+    kept fixed because the shared controller's Cartesian damping (diagonal in B axes,
+    critical to the Cartesian inertia) is unstable at 500 Hz on the UR5e/UR10e once
+    the light last wrist joint's axis leaves z_B (the damping it sees about x_B/y_B is
+    several times 2/dt of its inertia, measured: largest eigenvalue of M^-1 J^T D J
+    7.9e3 1/s for a 45 degree tool tilt against 1e3 at 2 ms), where a tilted tool would
+    be the other way to make the same contact angle.
 
     Phases (t = 0 at the start of ``approach``; before it the calibration standstill
     with the sphere ``start_gap`` above the believed surface). ``approach``: the
@@ -129,12 +136,18 @@ def _rot_y(a: float) -> np.ndarray:
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
+def surface_rotation(xi: float, phi: float) -> np.ndarray:
+    """R_x(xi) R_y(phi): the surface's rotation in B for the contact angles (rad; see the
+    task's docstring); its z column is the surface's outward normal n."""
+    return _rot_x(xi) @ _rot_y(phi)
+
+
 def contact_frames(xi: float, phi: float) -> tuple[np.ndarray, np.ndarray]:
     """(R_BS, R_BE): the skill frame's and the end effector's rotations in B for the
-    contact angles ``xi`` (tool tilt about x_S) and ``phi`` (surface tilt about y_B), rad
-    (see the task's docstring). The surface's outward normal is -R_BS[:, 2]."""
-    R_BS = _rot_y(phi) @ quat_to_matrix(Q_DOWN)
-    return R_BS, R_BS @ _rot_x(xi)
+    contact angles ``xi``, ``phi`` (rad): S = the surface's frame turned half a turn about
+    its x (z_S = -n), E always pointing down (Q_DOWN)."""
+    R_down = quat_to_matrix(Q_DOWN)
+    return surface_rotation(xi, phi) @ R_down, R_down
 
 
 class _PushSkill(Skill):
@@ -260,7 +273,7 @@ class PushTask(Task):
         S = self.skill_frame(robot)
         ex, ey, ez = R_BS[:, 0], R_BS[:, 1], R_BS[:, 2]
         top = S[:3] - dz * ez + off[0] * ex + off[1] * ey  # the true centre of the cap top (dz up along n)
-        q_cap = tuple(matrix_to_quat(_rot_y(self.phi)))  # the cylinders' axes along n = -z_S
+        q_cap = tuple(matrix_to_quat(surface_rotation(self.xi, self.phi)))  # the cylinders' axes along n = -z_S
         r, L = self.tool_radius, self.tool_offset
         with backend.create(robot, seed=seed) as sim:
             model = sim.model
