@@ -54,11 +54,12 @@ Outcomes
                   ``soft_stiffness``, damping ``soft_damping``): the sphere sinks
                   about a millimetre into it and the force rises more slowly. onset: the
                   first contact of the tool with the cap.
-    displaced     the cap sits off its believed place (its axis ``cap_radius`` + 0.35-0.6
+    displaced     the cap sits off its believed place (its axis ``cap_radius`` + 0.45-0.75
                   ``tool_radius`` beside the believed one, in a random direction in the
                   surface plane): the sphere lands on the cap's rim, where the contact
-                  normal is tilted by 20-37 degrees, more than the friction angle, slips
-                  off the edge and ends pressing against the side of the cap and sensor.
+                  normal is tilted by 27-49 degrees, more than the friction angle (14),
+                  slips off the edge and ends 6-15 mm below the cap's top pressing
+                  against its side (the force 27-64 degrees off n, Franka, seeds 0-3).
                   onset: the first contact of the tool with the cap.
 
 Signals (the robot's control rate, t from the start of ``approach``)
@@ -265,7 +266,7 @@ class PushTask(Task):
         dz = rng.uniform(-self.surface_error, self.surface_error)
         mu = self.friction + rng.uniform(-self.friction_spread, self.friction_spread)
         ang = rng.uniform(0.0, 2 * math.pi)
-        dist = self.cap_radius + self.tool_radius * rng.uniform(0.35, 0.6)
+        dist = self.cap_radius + self.tool_radius * rng.uniform(0.45, 0.75)
         noise_seed = int(rng.integers(2**31))
         off = np.array([math.cos(ang), math.sin(ang)]) * dist if outcome == "displaced" else np.zeros(2)
 
