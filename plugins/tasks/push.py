@@ -95,6 +95,22 @@ Physics model
     hull is a small tetrahedron inside the sphere that never touches anything) fixed to
     E by ``attach_to_ee``.
 
+Measured (benchmarks/push_force.py, default parameters, success, seed 0; the estimate
+    wrench_B along n over the press after its first 0.5 s, mean / std, and the engine's
+    contact force on the cap, N; the five angles (0, 0), (+-45, 0), (0, +-45) degrees)
+    Franka   pybullet, Drake 21.3-21.9 / 0.04 (engine 21.4-21.8), MuJoCo 20.9-21.9 / 0.04
+    UR5e     every engine 20.2-20.6 / 1.8 (flange sensor noise; engine 20.2-20.5)
+    UR10e    every engine 18.6-20.4 / 4.0-5.0 (current-based estimate; engine 20.3-20.6)
+    The excess over 20 N is the controller's gravity error at E from the model's masses
+    (``robot.model_error``), the same on every engine because the static press is set by
+    the controller. On a tilted surface the mean force leaves n by 4-6 degrees on
+    pybullet and Drake (friction holds the tool's downhill weight and the lateral
+    spring) and by 0.2-0.4 on MuJoCo, whose soft friction lets the sphere creep (see
+    plugins/backends/mujoco/compliance.py). The impact at contact peaks at 35-48 N
+    (default approach). Other robots: the TX90 is refused (no wrench_B); the PR2 and
+    Baxter run but are not checked (on the PR2 at phi = 45 degrees the engine reports no
+    sphere-cap contact: another part of the arm touches the scene; not examined).
+
 Source
     CITR paper (So et al., ICRA 2024), Table I: push with a 50 mm steel sphere on an
     HDPE cap on a force sensor, 20 N for 3 s; Table III: five contact angles (xi, phi)
