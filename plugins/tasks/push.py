@@ -90,10 +90,10 @@ Physics model
     sphere is 7850 kg/m^3 steel (0.51 kg for 25 mm). Every force comes from the engine's
     contact between the sphere and the cap (or the sensor); nothing is scripted.
 
-    On every engine the sphere is a capsule 10 um long along z_E (a sphere within 10 um,
-    MuJoCo and Drake refuse a zero length; Bullet's capsule margin is its radius) on a dynamic rigid body (``Sim.add_rigid_body``, whose
-    hull is a small tetrahedron inside the sphere that never touches anything) fixed to
-    E by ``attach_to_ee``.
+    On every engine the sphere is a capsule 10 um long along z_E (a sphere within 10 um;
+    MuJoCo and Drake refuse a zero length; Bullet's capsule margin is its radius) on a
+    dynamic rigid body (``Sim.add_rigid_body``, whose hull is a small tetrahedron inside
+    the sphere that never touches anything) fixed to E by ``attach_to_ee``.
 
 Measured (benchmarks/push_force.py, default parameters, success, seed 0; the estimate
     wrench_B along n over the press after its first 0.5 s, mean / std, and the engine's
@@ -106,10 +106,11 @@ Measured (benchmarks/push_force.py, default parameters, success, seed 0; the est
     the controller. On a tilted surface the mean force leaves n by 4-6 degrees on
     pybullet and Drake (friction holds the tool's downhill weight and the lateral
     spring) and by 0.2-0.4 on MuJoCo, whose soft friction lets the sphere creep (see
-    plugins/backends/mujoco/compliance.py). The impact at contact peaks at 35-48 N
-    (default approach). Other robots: the TX90 is refused (no wrench_B); the PR2 and
-    Baxter run but are not checked (on the PR2 at phi = 45 degrees the engine reports no
-    sphere-cap contact: another part of the arm touches the scene; not examined).
+    plugins/backends/mujoco/compliance.py). The impact at contact peaks at 35-48 N in the
+    estimate (default approach, xi = phi = 0, the three robots on the three engines).
+    Other robots: the TX90 is refused (no wrench_B); the PR2 and Baxter run but are not
+    checked (on the PR2 at phi = 45 degrees the engine reports no sphere-cap contact:
+    another part of the arm touches the scene; not examined).
 
 Source
     CITR paper (So et al., ICRA 2024), Table I: push with a 50 mm steel sphere on an
