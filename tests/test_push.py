@@ -166,3 +166,8 @@ def test_conf_keys_equal_constructor_params():
     cfg = yaml.safe_load(path.read_text())
     assert cfg.pop("_target_") == "plugins.tasks.push.PushTask"
     assert cfg == PushTask.default_params()
+
+
+def test_robot_without_a_wrench_is_refused_naming_it():
+    with pytest.raises(UnsupportedError, match="wrench_B"):
+        PushTask().check_supported(_plugin("robot", "tx90"), _plugin("backend", "pybullet"))
