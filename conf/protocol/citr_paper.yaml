@@ -23,17 +23,17 @@ groups:
     - {name: push, robot: ur5e, task: push, count: 6, kind: push, paper: push}
     - {name: push, robot: ur10e, task: push, count: 20, kind: push, paper: push}
     - {name: levering, robot: ur5e, task: lever, count: 15, kind: levering, paper: levering}
-# Table III: pushes at five contact angles (the push task's xi, phi, degrees)
+# Table III: pushes at five contact angles (the push task's xi, phi in rad; names in degrees)
 angle_study:
   robot: ur5e
   task: push
   count: 2
   conditions:
     - {name: "0/0", params: {xi: 0.0, phi: 0.0}}
-    - {name: "+45/0", params: {xi: 45.0, phi: 0.0}}
-    - {name: "-45/0", params: {xi: -45.0, phi: 0.0}}
-    - {name: "0/+45", params: {xi: 0.0, phi: 45.0}}
-    - {name: "0/-45", params: {xi: 0.0, phi: -45.0}}
+    - {name: "+45/0", params: {xi: 0.7854, phi: 0.0}}
+    - {name: "-45/0", params: {xi: -0.7854, phi: 0.0}}
+    - {name: "0/+45", params: {xi: 0.0, phi: 0.7854}}
+    - {name: "0/-45", params: {xi: 0.0, phi: -0.7854}}
 sample_rates: {franka: 1000, ur5e: 100, ur10e: 100}  # Hz: libfranka 1 kHz; the paper's RTDE recordings at 100 Hz
 fingerprint_width: 200   # columns fingerprints are resampled to for SSIM
 n_rotations: 1000        # random rotations of the test data's frame (Fig. 7)
