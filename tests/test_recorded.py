@@ -386,3 +386,30 @@ def test_cli_runs_on_a_recorded_folder(tmp_path):
     assert "success/empty.csv: empty file" in r.stdout + r.stderr
     r = run_cli(["dataset=recorded", f"dataset.path={tmp_path / 'nowhere'}", "tracking=none"], tmp_path)
     assert r.returncode == 2 and r.stderr.strip().startswith("error:") and "nowhere does not exist" in r.stderr
+
+
+def test_citr_feature_on_recorded_logs(tmp_path):
+    """feature=citr on imported logs: RTDE and libfranka logs carry pose and wrench (v, ω
+    from the pose, f, τ: 10 values); a wrench-only log gives f, τ (3 values), and the
+    feature names the vectors it used."""
+    from plugins.features.citr import CITR
+
+    write_rtde(tmp_path / "ur" / "ok_1.csv")
+    ur = make(path=str(tmp_path / "ur"), format="rtde", label_map={"^ok": "success"}).load()
+    (tmp_path / "fr").mkdir()
+    (tmp_path / "fr" / "press.json").write_text(json.dumps(franka_states()))
+    fr = make(path=str(tmp_path / "fr" / "press.json"), format="franka", default_label="success").load()
+    for trials in (ur, fr):
+        f = CITR().fit(trials)
+        assert f.vectors_ == ("v", "w", "f", "t")
+        seq = f.transform(trials[0])
+        assert seq.values.shape == (len(trials[0]), 10) and np.all(np.isfinite(seq.values))
+        assert seq.meta["citr_vectors"] == ["v", "w", "f", "t"]
+    (tmp_path / "lp1.data").write_text(uci_block("normal", seed=1) + uci_block("collision", seed=2))
+    uci = make(path=str(tmp_path / "lp1.data"), format="uci").load()
+    f = CITR().fit(uci)
+    assert f.vectors_ == ("f", "t") and f.columns_ == ("f.f", "f.t", "t.t")
+    seq = f.transform(uci[0])
+    assert seq.values.shape == (len(uci[0]), 3)
+    # f.f is the squared force magnitude of the log's wrench
+    assert np.allclose(seq.values[:, 0], np.sum(uci[0]["wrench_B"][:, :3] ** 2, axis=1))
