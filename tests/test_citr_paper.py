@@ -80,3 +80,18 @@ def test_decimate_keeps_every_kth_sample():
     assert d.meta["rate"] == pytest.approx(100.0) and len(d) == 20
     assert np.array_equal(d["x"][:, 0], np.arange(0, 100, 5.0))
     assert decimate(tr, 1000.0) is tr and decimate(tr, None) is tr
+
+
+def test_classes_simulate_the_tasks_successful_outcome():
+    from framework.errors import ConfigError
+    from framework.registry import get
+    from plugins.protocols.citr_paper import success_outcome
+
+    assert success_outcome(get("task", "peg")()) == "success"
+    assert success_outcome(get("task", "screw")()) == "success_first_turn"
+    assert success_outcome(get("task", "screw")(), "success_second_turn") == "success_second_turn"
+
+    class NoSuccess:
+        plugin_name, outcomes = "broken", ("jam", "drop")
+    with pytest.raises(ConfigError, match="no successful outcome"):
+        success_outcome(NoSuccess())

@@ -6,8 +6,8 @@ invariant, fingerprints, SSIM, the rotation study).
 What it does, per robot group (the paper's two: the Franka, and the URs together):
 
 1. Trials: every class entry of ``groups`` (a robot, a task with parameters, a count)
-   is simulated on the backend group, outcome ``success`` (the paper classifies
-   executions of tasks, not failures); trials whose requested outcome did not happen
+   is simulated on the backend group, outcome ``success`` or the task's first successful
+   outcome (``success_outcome``; the paper classifies executions of tasks, not failures); trials whose requested outcome did not happen
    are drawn again (``simulate_achieved``) and, if still unachieved, left out and
    listed. Each trial is brought to the paper's sampling rate of its robot
    (``sample_rates``: the URs' RTDE at 100 Hz in the paper) by keeping every k-th sample
@@ -73,8 +73,28 @@ PAPER_ACCURACY = {
 PAPER_SSIM = {"across": (0.54, 0.76), "within": (0.83, 0.96)}
 
 
+_KEYS = {"name", "robot", "task", "count", "params", "outcome", "kind", "paper"}
+
+
+def success_outcome(task, outcome: str | None = None) -> str:
+    """The outcome a class simulates: ``outcome`` if given, else ``success`` where the
+    task has it, else the task's first successful outcome (the screw's
+    ``success_first_turn``)."""
+    if outcome is not None:
+        return outcome
+    if "success" in task.outcomes:
+        return "success"
+    from framework.trial import is_success
+
+    ok = [o for o in task.outcomes if is_success(o)]
+    if not ok:
+        raise ConfigError(f"citr_paper: task {task.plugin_name!r} has no successful outcome "
+                          f"({', '.join(task.outcomes)}); give the class an outcome")
+    return ok[0]
+
+
 def _groups_rule(v) -> str | None:
-    msg = ("a mapping group -> list of classes, each {name, robot, task, count[, params, kind, paper]} "
+    msg = ("a mapping group -> list of classes, each {name, robot, task, count[, params, outcome, kind, paper]} "
            "with count an integer >= 1")
     if not isinstance(v, dict) or not v:
         return msg
@@ -87,8 +107,8 @@ def _groups_rule(v) -> str | None:
             c = e["count"]
             if not isinstance(c, int) or isinstance(c, bool) or c < 1:
                 return msg
-            if not set(e) <= {"name", "robot", "task", "count", "params", "kind", "paper"}:
-                return msg + f"; unknown keys {sorted(set(e) - {'name', 'robot', 'task', 'count', 'params', 'kind', 'paper'})}"
+            if not set(e) <= _KEYS:
+                return msg + f"; unknown keys {sorted(set(e) - _KEYS)}"
     return None
 
 
@@ -204,7 +224,7 @@ class CITRPaper(Protocol):
         for e in entries:
             robot = self._robot(ctx, e["robot"])
             task = self._task(ctx, e["task"], e.get("params") or {})
-            task.check_outcome("success")
+            task.check_outcome(success_outcome(task, e.get("outcome")))
             task.check_supported(robot, self._backend)
 
     def _robot(self, ctx, name):
@@ -234,8 +254,9 @@ class CITRPaper(Protocol):
                 task = self._task(ctx, e["task"], e.get("params") or {})
                 robot = self._robot(ctx, e["robot"])
                 tag = f"citr/{gname}/{e['name']}/{e['robot']}"
+                outcome = success_outcome(task, e.get("outcome"))
                 for i in range(e["count"]):
-                    jobs.append((task, robot, self._backend, TrialSpec("success", trial_seed(ctx.seed, tag, "success", i),
+                    jobs.append((task, robot, self._backend, TrialSpec(outcome, trial_seed(ctx.seed, tag, outcome, i),
                                                                         "citr")))
                     tags.append((gname, e["name"], e.get("kind") or e["name"]))
         if self.angle_study:
@@ -244,8 +265,9 @@ class CITRPaper(Protocol):
             for c in a["conditions"]:
                 task = self._task(ctx, a["task"], c.get("params") or {})
                 tag = f"citr/angles/{c['name']}"
+                outcome = success_outcome(task)
                 for i in range(a["count"]):
-                    jobs.append((task, robot, self._backend, TrialSpec("success", trial_seed(ctx.seed, tag, "success", i),
+                    jobs.append((task, robot, self._backend, TrialSpec(outcome, trial_seed(ctx.seed, tag, outcome, i),
                                                                         "citr")))
                     tags.append(("__angles__", c["name"], c["name"]))
         trials, _ = ctx.simulate_achieved(jobs, "citr trials")
