@@ -15,7 +15,7 @@ Skill
     the rod presses on the lid's underside with about ``push_force``. ``lift``: the
     set-point turns about the hinge axis the robot believes in (the true one displaced
     by a Gaussian radius error of ``radius_error_std``), the rod moving along the arc at
-    ``speed``, its velocity fed forward; the tool's orientation stays fixed (a rod meets
+    ``speed``; the tool's orientation stays fixed (a rod meets
     the turning lid the same way at every angle). While the latch holds, the set-point
     runs ahead of the rod and the spring force rises (capped at ``max_force``); when the
     latch breaks away the lid follows the rod. The lift ends when the lid angle the robot
@@ -176,7 +176,7 @@ class _LeverSkill(Skill):
         self._in, self._out, self._pressed, self._lost_at = 0, 0, False, None
         self.psi0 = None  # the rod's start angle about the believed axis
         self.state = None
-        self._target = Target(self._point(0.0, 0.0) - self.off0, np.array(Q_DOWN, float), np.zeros(6))
+        self._target = Target(self._point(0.0, 0.0) - self.off0, np.array(Q_DOWN, float))
 
     @property
     def phases(self):
@@ -232,12 +232,9 @@ class _LeverSkill(Skill):
         target = self._target
         if t < 0:
             return target
-        vel = target.velocity
         if t < self.t_engage:
             s = t / self.t_engage
             target.position = self._point(self.lift_v * min_jerk(s), 0.0) - self.off0
-            rate = self.lift_v * 30.0 * s * s * (1 - s) ** 2 / self.t_engage  # d(min_jerk)/dt
-            vel[:3] = _R_BH @ np.array([0.0, rate, 0.0])
             if self.touch_time is None and self.lift_v * min_jerk(s) >= self.lift_v - task.push_force / self._k():
                 self.touch_time = t
             return target
@@ -249,15 +246,7 @@ class _LeverSkill(Skill):
                 self._stop(k, t, "open" if est >= task.open_angle else "timeout")
             else:
                 self.phi += self.w * sim.timestep
-        rod = self._point(self.lift_v, self.phi)
-        target.position = rod - self.off0
-        if self.t_stop is None:
-            # the set-point's velocity (the TCP's = the rod's, the orientation fixed): w x r
-            # about the believed axis (hinge frame z)
-            r = rod - self.c_b
-            vel[:3] = self.w * np.cross(_R_BH[:, 2], r)
-        else:
-            vel[:3] = 0.0
+        target.position = self._point(self.lift_v, self.phi) - self.off0
         return target
 
     def _k(self) -> float:
@@ -345,7 +334,7 @@ class LeverTask(Task):
                  hinge_friction: float = 0.01, hinge_damping: float = 0.002, friction: float = 0.3,
                  friction_spread: float = 0.05, open_angle: float = 1.0472, speed: float = 0.03,
                  push_force: float = 3.0, max_force: float = 20.0, engagement: float = 0.005,
-                 slip_engagement: float = -0.0025, position_error: float = 0.001, radius_error_std: float = 0.001,
+                 slip_engagement: float = -0.0028, position_error: float = 0.001, radius_error_std: float = 0.001,
                  start_clearance: float = 0.0015, tool_length: float = 0.08, rod_radius: float = 0.003,
                  lid_position: tuple | None = None, settle_time: float = 0.3, engage_time: float = 0.3,
                  hold_time: float = 0.3, stall_time: float = 0.5):
