@@ -24,7 +24,9 @@ Skill
     slower than a fifth of ``speed`` for ``stall_time`` ("stall": the robot gives up),
     or after 1.3 times the planned time plus 1 s ("timeout"); ``hold`` keeps the
     set-point for ``hold_time``. Controller: framework.control.CartesianImpedance at the
-    rod's axis with the robot's stiffness and the *modelled* dynamics.
+    TCP with the robot's stiffness and the *modelled* dynamics, its set-point the rod's
+    minus the tool's fixed offset (an impedance at the rod's axis itself, the controller's
+    ``offset``, set the UR e-Series' wrists oscillating at 500 Hz, see ``_run``).
 
 Outcomes
     success      the latch breaks away (a force peak, then a drop) and the lid turns open
@@ -37,26 +39,28 @@ Outcomes
                  from the true edge (negative: outside it), so it catches only the lid's
                  lower corner. The contact normal there tilts outwards, the lateral
                  impedance yields as the force builds towards breakaway, and the rod
-                 slides off the edge; the lid springs back shut. onset: the slip (the first
-                 loss of tool-lid contact lasting 10 ms after the rod had pressed on the lid
-                 for 10 ms); meta ``slip_time``.
+                 slides off the edge; the lid springs back shut. onset: the slip, the first
+                 cycle at which the rod's axis, in the lid's frame (the engine's hinge
+                 angle), stands beyond the edge at the height of the lid's underside or
+                 above (past the corner: it no longer holds the lid up); meta
+                 ``slip_time``.
     lid_missing  the cover is gone (broken off): the rod sweeps through free space.
                  onset: the time the set-point reaches the believed underside of the lid
                  (when the nominal contact would start).
     unachieved   the requested outcome did not physically happen, so the trial is not
                  labelled with it: a success whose lid opened less than 0.9 ``open_angle``
                  (at any time) or ended below 0.8 of it, a stuck latch whose lid opened
-                 more than twice ``latch_play``, a slip without a lost contact or whose
-                 lid opened past the latch. meta ``requested`` keeps the outcome asked
+                 more than twice ``latch_play``, a slip whose rod never passed the edge or
+                 whose lid stayed open past the latch. meta ``requested`` keeps the outcome asked
                  for, ``unachieved`` says why (framework.trial.UNACHIEVED).
 
 Signals (the robot's control rate, t from the start of ``engage``; B = robot base)
     q, dq and the robot's own (tau, tau_ext for a Franka; ft_E for a UR5e; current for a
-    UR10e). pose_B_E (7): the rod's axis centre P (m, B) with the end effector's
-    orientation. wrench_B (6): the wrench the environment exerts on the tool, force (N)
-    first, B axes, moment about P (a Franka's and UR10e's joint-based estimates) or about
-    the robot's F/T frame (the UR5e's flange sensor, see the robot). Lifting gives
-    negative F_z while the lid is closed. wrench_S (6): wrench_B in the axes of the skill
+    UR10e). pose_B_E (7): the TCP (m, B; the rod's axis centre is at ``rod_in_E()`` =
+    (0.016, 0, ``tool_length``) m in E) with its orientation. wrench_B (6): the wrench the
+    environment exerts on the tool, force (N) first, B axes, moment about the TCP (a
+    Franka's and UR10e's joint-based estimates) or as the robot's flange sensor gives it
+    (UR5e, see the robot). Lifting the closed lid gives negative F_z. wrench_S (6): wrench_B in the axes of the skill
     frame S, the hinge the robot believes in: origin on the believed hinge axis at the
     lid's centre line, x from the hinge towards the free edge (-x_B), y the closed lid's
     normal (+z_B), z along the hinge axis (+y_B); the lid opens turning positively about
@@ -125,8 +129,6 @@ _TOOL = {"section": 0.01, "foot": 0.016, "foot_thickness": 0.003, "rod_length": 
 #: R_BS: the hinge frame's axes in B (x towards the free edge, y up, z along the hinge)
 _R_BH = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]]).T
 _Q_BH = tuple(float(x) for x in matrix_to_quat(_R_BH))
-#: contact bookkeeping: a contact counts as made / lost after this long (s)
-_CONTACT_WINDOW = 0.01
 #: the start posture's IK along the believed arc (framework.control.solve_ik)
 _IK = {"iters": 80, "tol": 1e-7, "damping": 1e-6, "null_gain": 0.05, "via": (0.25, 0.5, 0.75)}
 
@@ -147,10 +149,13 @@ class _LeverSkill(Skill):
     """Engage, lift, hold: the rod's set-point in the believed lid frame (u along the
     lid from the believed hinge, v along its normal), turned by phi about the believed
     hinge axis. Every cycle the lid's spring, damping and latch act on its hinge; after
-    each step the task watches the tool-lid contact (for the slip's onset and meta)."""
+    each step the task watches for the first tool-lid contact; before each, whether the rod
+    has passed the lid's edge (the slip)."""
 
-    def __init__(self, task: "LeverTask", ctl, sim, lid, tool, c_b, u, v0, lift_v, breakaway, t_engage, p_EP):
+    def __init__(self, task: "LeverTask", ctl, sim, lid, tool, c_b, u, v0, lift_v, breakaway, t_engage, p_EP,
+                 hinge):
         self.task, self.ctl, self.sim, self.lid, self.tool = task, ctl, sim, lid, tool
+        self.hinge = np.asarray(hinge, float)  # the true axis' centre (B): for the slip's bookkeeping
         self.p_EP = np.asarray(p_EP, float)
         self.off0 = quat_to_matrix(Q_DOWN) @ self.p_EP  # E -> rod axis in B at the fixed orientation
         dt = sim.timestep
@@ -162,7 +167,6 @@ class _LeverSkill(Skill):
         self.t_lift_max = 1.3 * task.open_angle / self.w + 1.0
         self.n_stall = max(1, int(round(task.stall_time / dt)))
         self.n_hold = int(round(task.hold_time / dt))
-        self.n_window = max(1, int(round(_CONTACT_WINDOW / dt)))
         self.released = False
         self.phi = 0.0  # the set-point's turn (rad)
         self.t_stop = self.n_end = None
@@ -173,7 +177,6 @@ class _LeverSkill(Skill):
         self.touch_time = None  # set-point at the believed underside (s)
         self.first_contact = None  # first tool-lid contact (s)
         self.slip_time = None
-        self._in, self._out, self._pressed, self._lost_at = 0, 0, False, None
         self.psi0 = None  # the rod's start angle about the believed axis
         self.state = None
         self._target = Target(self._point(0.0, 0.0) - self.off0, np.array(Q_DOWN, float))
@@ -211,6 +214,15 @@ class _LeverSkill(Skill):
         d = _R_BH.T @ (self.rod(pose) - self.c_b)
         return math.atan2(d[1], d[0])
 
+    def _past_edge(self, pose, th: float) -> bool:
+        """Whether the rod's axis stands beyond the lid's free edge at or above the lid's
+        underside, in the true lid frame at angle ``th`` (the task's bookkeeping of the
+        slip, not the robot's program)."""
+        d = _R_BH.T @ (self.rod(pose) - self.hinge)
+        c, s = math.cos(th), math.sin(th)
+        u, v = d[0] * c + d[1] * s, -d[0] * s + d[1] * c
+        return u > self.task.lid_length and v >= -0.5 * self.task.lid_thickness
+
     def _stop(self, k, t, why):
         self.t_stop, self.lift_end = t, why
         self.n_end = k + self.n_hold + 1
@@ -226,6 +238,8 @@ class _LeverSkill(Skill):
                 self.angles.append(th)
                 if self.released and self.release_time is None:
                     self.release_time = t
+                if self.slip_time is None and self._past_edge(state.pose, th):
+                    self.slip_time = t
         elif t >= 0:
             self.angles.append(0.0)
         self.state = state
@@ -264,23 +278,8 @@ class _LeverSkill(Skill):
             self.n_saturated = self.n_saturated + 1 if slow else 0
             if self.n_saturated >= self.n_stall:
                 self._stop(k, t, "stall")
-        if self.lid is None:
-            return
-        touching = sim.in_contact(self.tool, self.lid)
-        if touching:
-            if self.first_contact is None:
-                self.first_contact = t + sim.timestep
-            self._in += 1
-            self._out = 0
-            if self._in >= self.n_window:
-                self._pressed = True
-        else:
-            self._in = 0
-            self._out += 1
-            if self._out == 1:
-                self._lost_at = t + sim.timestep  # no contact after this step
-            if self._pressed and self.slip_time is None and self._out >= self.n_window:
-                self.slip_time = self._lost_at
+        if self.lid is not None and self.first_contact is None and sim.in_contact(self.tool, self.lid):
+            self.first_contact = t + sim.timestep  # the contact exists after this step
 
 
 class LeverTask(Task):
@@ -362,6 +361,11 @@ class LeverTask(Task):
         planned arc, hold."""
         r = self.lid_length - self.engagement
         return self.engage_time + self.open_angle * r / self.speed + self.hold_time
+
+    def rod_in_E(self) -> np.ndarray:
+        """The rod's axis centre (3,) m in the end-effector frame E (x along the foot,
+        z down the shank)."""
+        return np.array([_TOOL["foot"], 0.0, self.tool_length])
 
     # -- run ----------------------------------------------------------------------------
     def run(self, robot: Robot, backend: Backend, outcome: str, seed: int) -> Trial:
@@ -448,7 +452,7 @@ class LeverTask(Task):
 
     def _run(self, sim, robot, backend_name, outcome, seed, pos_err, r_err, breakaway, mu, noise_seed):
         model = sim.model
-        p_EP = np.array([_TOOL["foot"], 0.0, self.tool_length])  # rod axis in E
+        p_EP = self.rod_in_E()
         c_b, hinge, u_b, v0, lift_v = self._frames(robot, outcome, pos_err, r_err)
         q0 = self._start_posture(sim, robot, model, c_b, u_b, v0, lift_v, p_EP)
         sim.reset(q0)
@@ -482,7 +486,8 @@ class LeverTask(Task):
         # wrists oscillating at 500 Hz (measured: 2-cycle torque reversals at the limits,
         # 2 cm of offset already), the TCP's stays still
         ctl = CartesianImpedance(robot, model, q0, force_limit=self.max_force)
-        skill = _LeverSkill(self, ctl, sim, lid, tool, c_b, u_b, v0, lift_v, breakaway, self.engage_time, p_EP)
+        skill = _LeverSkill(self, ctl, sim, lid, tool, c_b, u_b, v0, lift_v, breakaway, self.engage_time, p_EP,
+                            hinge)
         rec = rollout(sim, robot, ctl, skill, settle_time=self.settle_time,
                       duration=self.engage_time + skill.t_lift_max + self.hold_time)
 
@@ -524,7 +529,7 @@ class LeverTask(Task):
         if outcome == "stuck_latch" and skill.first_contact is None:
             return "the tool never touched the lid"
         if outcome == "slip" and skill.slip_time is None:
-            return "the tool did not slip off the lid's edge"
+            return "the rod did not slide off the lid's edge"
         if outcome == "slip" and end > latch:
             return f"the lid stayed open at {math.degrees(end):.1f} deg after the slip"
         return None
