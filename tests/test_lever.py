@@ -117,6 +117,19 @@ def test_lid_that_does_not_open_is_not_a_success():
     assert "opened" in tr.meta["unachieved"] and tr.meta["lift_end"] == "stall"
 
 
+@pytest.mark.parametrize("backend", ["mujoco", "drake"])
+def test_other_engines_break_the_latch_as_pybullet(trials, backend):
+    """The same lid on MuJoCo and Drake: it opens, and the breakaway peak matches
+    pybullet's within 15 % (the latch is the task's model, the contact each engine's)."""
+    tr = LeverTask(**FAST).run(_robot("franka"), _backend(backend), "success", 0)
+    assert tr.label == "success", tr.meta.get("unachieved")
+    peaks = []
+    for t in (tr, trials["success"]):
+        k, w = _at(t, t.meta["latch_release_time"]), int(0.1 * t.meta["rate"])
+        peaks.append(_lift_force(t)[k - w:k + w // 5].max())
+    assert abs(peaks[0] - peaks[1]) < 0.15 * peaks[1], peaks
+
+
 @pytest.mark.parametrize("robot", ["ur5e", "ur10e"])
 def test_universal_robots_open_the_lid(robot):
     tr = LeverTask(**FAST).run(_robot(robot), _backend("pybullet"), "success", 1)

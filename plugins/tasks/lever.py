@@ -15,8 +15,8 @@ Skill
     the rod presses on the lid's underside with about ``push_force``. ``lift``: the
     set-point turns about the hinge axis the robot believes in (the true one displaced
     by a Gaussian radius error of ``radius_error_std``), the rod moving along the arc at
-    ``speed``; the tool's orientation stays fixed (a rod meets
-    the turning lid the same way at every angle). While the latch holds, the set-point
+    ``speed``; the tool's orientation stays fixed (a rod meets the turning lid the same
+    way at every angle). While the latch holds, the set-point
     runs ahead of the rod and the spring force rises (capped at ``max_force``); when the
     latch breaks away the lid follows the rod. The lift ends when the lid angle the robot
     estimates from the rod's path about the believed hinge reaches ``open_angle``
@@ -60,11 +60,11 @@ Signals (the robot's control rate, t from the start of ``engage``; B = robot bas
     (0.016, 0, ``tool_length``) m in E) with its orientation. wrench_B (6): the wrench the
     environment exerts on the tool, force (N) first, B axes, moment about the TCP (a
     Franka's and UR10e's joint-based estimates) or as the robot's flange sensor gives it
-    (UR5e, see the robot). Lifting the closed lid gives negative F_z. wrench_S (6): wrench_B in the axes of the skill
-    frame S, the hinge the robot believes in: origin on the believed hinge axis at the
-    lid's centre line, x from the hinge towards the free edge (-x_B), y the closed lid's
-    normal (+z_B), z along the hinge axis (+y_B); the lid opens turning positively about
-    S z. The lid angle is not a robot signal: meta gives ``max_angle``, ``final_angle``
+    (UR5e, see the robot). Lifting the closed lid gives negative F_z. wrench_S (6):
+    wrench_B in the axes of the skill frame S, the hinge the robot believes in: origin on
+    the believed hinge axis at the lid's centre line, x from the hinge towards the free
+    edge (-x_B), y the closed lid's normal (+z_B), z along the hinge axis (+y_B); the lid
+    opens turning positively about S z. The lid angle is not a robot signal: meta gives ``max_angle``, ``final_angle``
     (rad, from the engine's hinge state), ``latch_release_time`` (s, the first cycle
     past the latch, None if never) and ``hinge`` (the true axis: point, direction).
 
@@ -93,6 +93,22 @@ Physics model (every engine's add_hinged_body)
     (0.35 N m over 1.5 degrees, 13 N m/rad) gives the lid alone a natural frequency of
     400 rad/s, 0.8 rad per 2 ms cycle of a UR: the explicit, once-a-cycle torque stays
     stable (below 2).
+
+Measured (defaults, seeds 0-3, Franka, UR5e and UR10e on pybullet, MuJoCo and Drake:
+every trial got its requested label)
+    success: the lid turns to 61.5-63.7 degrees (the robot stops at 60 by its own
+    estimate, its rod lagging the set-point); the lifting force (-F_z, 10 ms mean) peaks
+    at the breakaway at 5.2-6.6 N on the Franka (0.30-0.40 N m of breakaway over the
+    rod's 65 mm lever is 4.6-6.2 N, plus the spring, weight and friction), 6.3-7.8 N on
+    the UR5e, 6.7-12.8 N on the UR10e (its current-based estimate is noisy), then falls to
+    0.5-1.2 N with the lid open on the rod. The arms sag under their models' gravity
+    error (the Franka by 1.3 mm at 2000 N/m), so the rod meets the lid at the start of
+    the lift rather than in engage. stuck_latch: the lid stays at its 0.5 degree stop, the
+    force stays at the limit until the robot gives up. slip: the rod slides off 0.4-0.6 s
+    into the trial with the lid lifted 0-0.9 degrees and 0.6-2.5 N on it (Franka, UR5e;
+    the UR10e's estimate is noisier than that); at 0.08 m/s instead of 0.03 the latch
+    sometimes breaks first and the rod slides off the corner mid-opening (4-11 degrees,
+    still a slip). About 1 s of CPU per 3 s trial on pybullet (Franka, 1 kHz).
 
 Source
     The CITR paper's lever task (Table I): a hinged lid, a charge-port cover, levered open
