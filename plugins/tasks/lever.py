@@ -58,9 +58,9 @@ Signals (the robot's control rate, t from the start of ``engage``; B = robot bas
     q, dq and the robot's own (tau, tau_ext for a Franka; ft_E for a UR5e; current for a
     UR10e). pose_B_E (7): the TCP (m, B; the rod's axis centre is at ``rod_in_E()`` =
     (0.016, 0, ``tool_length``) m in E) with its orientation. wrench_B (6): the wrench the
-    environment exerts on the tool, force (N) first, B axes, moment about the TCP (a
-    Franka's and UR10e's joint-based estimates) or as the robot's flange sensor gives it
-    (UR5e, see the robot). Lifting the closed lid gives negative F_z. wrench_S (6):
+    environment exerts on the tool, force (N) first, B axes, moment about the TCP (the
+    Franka's and UR10e's joint-based estimates, the UR5e's flange sensor reading moved
+    there; see each robot). Lifting the closed lid gives negative F_z. wrench_S (6):
     wrench_B in the axes of the skill frame S, the hinge the robot believes in: origin on
     the believed hinge axis at the lid's centre line, x from the hinge towards the free
     edge (-x_B), y the closed lid's normal (+z_B), z along the hinge axis (+y_B); the lid
