@@ -199,7 +199,7 @@ class _LeverSkill(Skill):
 
     @property
     def phases(self):
-        t_stop = self.t_engage + len(self.angles) * self.sim.timestep if self.t_stop is None else self.t_stop
+        t_stop = len(self.angles) * self.sim.timestep if self.t_stop is None else self.t_stop
         return [["engage", 0.0], ["lift", float(self.t_engage)], ["hold", float(max(t_stop, self.t_engage))]]
 
     def _point(self, lift: float, phi: float) -> np.ndarray:
@@ -268,7 +268,7 @@ class _LeverSkill(Skill):
             if self.touch_time is None and self.lift_v * min_jerk(s) >= self.lift_v - task.push_force / self._k():
                 self.touch_time = t
             return target
-        if self.psi0 is None:  # the rod pressing on the closed lid: angle 0 of the estimate
+        if self.psi0 is None:  # the rod where the lift starts: angle 0 of the estimate
             self.psi0 = self._rod_angle(state.pose)
         if self.t_stop is None:
             est = self._rod_angle(state.pose) - self.psi0
