@@ -73,6 +73,33 @@ PAPER_ACCURACY = {
 PAPER_SSIM = {"across": (0.54, 0.76), "within": (0.83, 0.96)}
 
 
+def _cls(name, robot, task, count, kind, paper=None):
+    return {"name": name, "robot": robot, "task": task, "count": count, "kind": kind,
+            **({"paper": paper} if paper else {})}
+
+
+#: the default classes (conf/protocol/citr_paper.yaml says why these): the paper's Table I
+#: counts, the key and the screw standing in for the Ethernet plug and the unscrewing
+DEFAULT_GROUPS = {
+    "franka": [_cls("peg_insertion", "franka", "peg", 12, "insertion", "peg_insertion"),
+               _cls("key_insertion", "franka", "key", 2, "insertion"),
+               _cls("lid_levering", "franka", "lever", 2, "levering", "lid_levering"),
+               _cls("screwing", "franka", "screw", 3, "screwing")],
+    "ur": [_cls("insertion", "ur5e", "peg", 4, "insertion", "insertion"),
+           _cls("insertion", "ur10e", "key", 38, "insertion", "insertion"),
+           _cls("push", "ur5e", "push", 6, "push", "push"),
+           _cls("push", "ur10e", "push", 20, "push", "push"),
+           _cls("levering", "ur5e", "lever", 15, "levering", "levering")],
+}
+_Q = 0.7854  # rad, 45 degrees
+#: Table III: pushes at five contact angles (the push task's xi, phi)
+DEFAULT_ANGLES = {"robot": "ur5e", "task": "push", "count": 2, "conditions": [
+    {"name": n, "params": {"xi": xi, "phi": phi}}
+    for n, xi, phi in (("0/0", 0.0, 0.0), ("+45/0", _Q, 0.0), ("-45/0", -_Q, 0.0), ("0/+45", 0.0, _Q),
+                       ("0/-45", 0.0, -_Q))]}
+DEFAULT_RATES = {"franka": 1000, "ur5e": 100, "ur10e": 100}
+
+
 _KEYS = {"name", "robot", "task", "count", "params", "outcome", "kind", "paper"}
 
 
@@ -200,8 +227,8 @@ class CITRPaper(Protocol):
         "figures": optional(lambda v: None if isinstance(v, bool) else "true or false"),
     }
 
-    def __init__(self, groups: dict | None = None, angle_study: dict | None = None,
-                 sample_rates: dict | None = None, fingerprint_width: int = 200, n_rotations: int = 1000,
+    def __init__(self, groups: dict = DEFAULT_GROUPS, angle_study: dict | None = DEFAULT_ANGLES,
+                 sample_rates: dict = DEFAULT_RATES, fingerprint_width: int = 200, n_rotations: int = 1000,
                  samples_per_trial: int = 200, test_share: float = 0.5, max_iter: int = 1000,
                  heldout_width: int = 50, figures: bool = True):
         self._store_params(locals())
