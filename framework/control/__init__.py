@@ -5,7 +5,7 @@ and inverse kinematics on the robot's model. A task supplies a ``Skill`` (its se
 schedule, phases and what it senses) and its outcome logic."""
 from framework.control.ik import reach, solve_ik
 from framework.control.impedance import CartesianImpedance, ControlState, Target, shift_jacobian
-from framework.control.rollout import Skill, rollout, skill_meta, standstill_cycles, trial_signals
+from framework.control.rollout import PlannedSkill, Skill, rollout, skill_meta, standstill_cycles, trial_signals
 
-__all__ = ["CartesianImpedance", "ControlState", "Skill", "Target", "reach", "rollout", "shift_jacobian",
+__all__ = ["CartesianImpedance", "ControlState", "PlannedSkill", "Skill", "Target", "reach", "rollout", "shift_jacobian",
            "skill_meta", "solve_ik", "standstill_cycles", "trial_signals"]

@@ -64,6 +64,29 @@ class Skill:
         """After the physics step of cycle k; default: nothing."""
 
 
+class PlannedSkill(Skill):
+    """A Skill whose set-point depends on time only: ``positions(t)`` gives the target
+    positions (n, 3) m in B at cycle times ``t`` (s), and one Target (``self._target``,
+    made by the subclass: orientation, velocity feed-forward and posture that hold
+    throughout) is handed out every cycle with its ``position`` set to the cycle's row.
+    ``prepare`` computes every row at once where the rollout knows the cycle times;
+    otherwise ``command`` computes its cycle's row. ``observe`` stays the subclass's."""
+
+    _target: Target
+    _P: np.ndarray | None = None
+
+    def positions(self, t: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def prepare(self, t) -> None:
+        self._P = None if t is None else self.positions(t)
+
+    def command(self, k, t, state):
+        target = self._target
+        target.position = self.positions(np.array([t]))[0] if self._P is None else self._P[k]
+        return target
+
+
 class _Buffers:
     """The per-cycle rows (``kernel.record_row``: q, dq, tau, pose, J) and F/T readings,
     grown by doubling where the length is not known before."""

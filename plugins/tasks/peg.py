@@ -72,7 +72,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from framework.control import CartesianImpedance, Skill, Target, reach, rollout, skill_meta, trial_signals
+from framework.control import CartesianImpedance, PlannedSkill, Target, reach, rollout, skill_meta, trial_signals
 from framework.geometry import Q_DOWN, min_jerk, quat_mul, quat_to_matrix
 from framework.interfaces import Backend, Robot, Task
 from framework.params import in_range, non_negative, positive
@@ -82,7 +82,7 @@ from plugins.tasks.motion import SKILL_RULES, check_friction_spread, optional_po
 _STEEL_DENSITY = 7850.0  # kg/m^3
 
 
-class _PegSkill(Skill):
+class _PegSkill(PlannedSkill):
     """Press, sweep out, sweep back, hold: the set-point of the peg tip at (x_s, 0, z_s)
     in S, the TCP target affine in it; the onset is the first contact of the peg with
     ``probe`` (None: not watched)."""
@@ -130,14 +130,6 @@ class _PegSkill(Skill):
         xs, zs = self.setpoints(t[run])
         P[run] = self.p_tcp0 + xs[:, None] * self.ex + zs[:, None] * self.ez
         return P
-
-    def prepare(self, t):
-        self._P = None if t is None else self.positions(t)
-
-    def command(self, k, t, state):
-        target = self._target
-        target.position = self.positions(np.array([t]))[0] if self._P is None else self._P[k]
-        return target
 
     def observe(self, k, t):
         if self.probe is not None and t >= 0 and self.sim.in_contact(self.peg, self.probe):

@@ -127,7 +127,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from framework.control import CartesianImpedance, Skill, Target, reach, rollout, skill_meta, trial_signals
+from framework.control import CartesianImpedance, PlannedSkill, Target, reach, rollout, skill_meta, trial_signals
 from framework.control.chain import GRAVITY
 from framework.errors import ConfigError, UnsupportedError
 from framework.geometry import Q_DOWN, matrix_to_quat, min_jerk, quat_to_matrix
@@ -168,7 +168,7 @@ def contact_frames(xi: float, phi: float) -> tuple[np.ndarray, np.ndarray]:
     return surface_rotation(xi, phi) @ R_down, R_down
 
 
-class _PushSkill(Skill):
+class _PushSkill(PlannedSkill):
     """Approach, press, retract: the set-point z_s (m along z_S, positive below the believed
     surface) of the sphere's lowest point; the TCP target is affine in it."""
 
@@ -211,14 +211,6 @@ class _PushSkill(Skill):
 
     def positions(self, t: np.ndarray) -> np.ndarray:
         return self.p0[None, :] + self.setpoints(t)[:, None] * self.ez[None, :]
-
-    def prepare(self, t):
-        self._P = None if t is None else self.positions(t)
-
-    def command(self, k, t, state):
-        target = self._target
-        target.position = self.positions(np.array([t]))[0] if self._P is None else self._P[k]
-        return target
 
     def observe(self, k, t):
         if self.cap is None or t < 0:
