@@ -128,8 +128,8 @@ from framework.control import CartesianImpedance, Skill, Target, reach, rollout,
 from framework.errors import ConfigError
 from framework.geometry import Q_DOWN, min_jerk, quat_about_z, quat_mul, quat_to_matrix
 from framework.interfaces import Backend, Robot, Task
-from framework.params import in_range, non_negative, positive
-from framework.trial import Trial
+from framework.params import in_range, non_negative, one_of, positive
+from framework.trial import UNACHIEVED, Trial
 from plugins.tasks import thread
 from plugins.tasks.motion import SKILL_RULES, check_friction_spread, optional_point, sample_friction, sample_offset
 
@@ -138,6 +138,13 @@ _STAINLESS_DENSITY = 8000.0  # kg/m^3, AISI 304 (7900-8000)
 _EDGE_MARGIN = 0.3
 #: margin (rad) between the sampled thread start and the touch-down angle
 _TOUCH_MARGIN = 0.35
+#: unscrewing: time (s) the robot stands with the seated screw in its closed gripper
+_GRASP_TIME = 0.2
+#: unscrewing, before the recording: the torque-controlled tightening's ramp up, hold and
+#: ramp down (s), the hand's angle before it (rad, counter-clockwise of ``wrist_cw``) and
+#: the tooth's axial play taken up by it (m)
+_TIGHTEN_DOWN, _TIGHTEN_START, _TIGHTEN_PLAY = 0.15, 1.2, 3e-5
+_TIGHTEN_SPEED = 1.0  # rad/s
 
 
 class _Seg:
@@ -209,6 +216,7 @@ class _ScrewSkill(Skill):
         self.engage_t = self.turned_at_engage = self.screw_angle = None
         self.tip_depth = []  # true screw tip depth below the surface per recorded step, m
         self.screw_rot = 0.0  # screw's unwrapped rotation about z_S since the search began, rad
+        self.psi_stand, self.z_stand = task.wrist_cw, -task.start_gap  # the standstill's set-point
 
     @property
     def phases(self):
@@ -220,13 +228,17 @@ class _ScrewSkill(Skill):
         pos = self.S[:3] + self.ez * (z_tip - self.stickout)
         return pos, quat_mul(Q_DOWN, quat_about_z(psi))
 
-    def regrasp(self, psi_to):
+    def regrasp(self, psi_to, pull=None):
+        """Unload, open, turn the hand back to ``psi_to``, settle, close and load again:
+        push to ``z_push``, or (``pull`` N) set the depth set-point ``pull / Kz`` above
+        the hand (unscrewing)."""
         task = self.task
         yield _Seg("unload", task.unload_time, self.psi, self.psi, self.z, self.depth, z_prof="linear", z_ff=False)
         yield _Seg("return", task.regrasp_time, self.psi, psi_to, self.z, self.z, event="release")
         # let the hand settle on its set-point before closing, so the grasp height holds
         yield _Seg("settle", 0.2, psi_to, psi_to, self.z, self.z)
-        yield _Seg("load", task.unload_time, psi_to, psi_to, self.z, self.z_push, z_prof="linear", event="grasp")
+        z_load = self.z_push if pull is None else self.depth - pull / self.Kz
+        yield _Seg("load", task.unload_time, psi_to, psi_to, self.z, z_load, z_prof="linear", event="grasp")
 
     def program(self):
         """Set-point segments; sent "engaged" when the drop is detected during a search
@@ -292,7 +304,6 @@ class _ScrewSkill(Skill):
         return psi, seg.z0 + (seg.z1 - seg.z0) * f, dpsi, (seg.z1 - seg.z0) * fr * seg.z_ff
 
     def command(self, k, t, state):
-        task = self.task
         if t >= 0:
             if self.seg is None or t - self.seg.t0 >= self.seg.T - 1e-12:
                 self.now = t
@@ -304,10 +315,10 @@ class _ScrewSkill(Skill):
             psi, z, dpsi, dz = self._segment_setpoint(t)
             self.psi, self.z, self.dpsi = psi, z, dpsi
         else:
-            psi, z, dpsi, dz = task.wrist_cw, -task.start_gap, 0.0, 0.0
+            psi, z, dpsi, dz = self.psi_stand, self.z_stand, 0.0, 0.0
         self.z_cmd, self.pose = z, state.pose
         target_pos, q_des = self.tcp_target(psi, z)
-        self.q_null[-1] = self.q0[-1] + (psi - task.wrist_cw)  # the wrist joint turns the screw
+        self.q_null[-1] = self.q0[-1] + (psi - self.psi_stand)  # the wrist joint turns the screw
         return Target(target_pos, q_des, np.concatenate((self.ez * dz, self.ez * dpsi)), self.q_null)
 
     def observe(self, k, t):
@@ -321,6 +332,11 @@ class _ScrewSkill(Skill):
             self._track_screw()
         if int(round(t / dt)) + 1 == self.n_insert:
             self.f_base = self.Kz * (self.z_cmd - depth)
+        self._detect(t, depth)
+
+    def _detect(self, t, depth):
+        """The search's drop detection (after the step at t, the TCP at ``depth``)."""
+        dt = self.sim.timestep
         if self.seg is not None and self.seg.name == "search" and not self.engaged:
             if not self.armed and self.Kz * (self.z_cmd - depth) - self.f_base > self.task.detect_force:
                 self.armed, self.d_min = True, depth
@@ -342,9 +358,163 @@ class _ScrewSkill(Skill):
             self.screw_angle = a
         self.tip_depth.append(float((sp[:3] - self.hole_true) @ self.ez) + self.task.head_height / 2 + self.task.length)
         new = thread.unwrap(self.screw_angle, a)
-        if self.seg.name != "insert":
+        if self.seg.name not in ("insert", "approach"):
             self.screw_rot += new - self.screw_angle
         self.screw_angle = new
+
+
+class _UnscrewSkill(_ScrewSkill):
+    """The unscrewing program (``operation: unscrew``): approach the seated screw's head,
+    close, pull lightly and turn counter-clockwise. It senses the hand's angle lag behind
+    the set-point (the impedance's torque about z_S, K_rot * lag): above ``stall_torque``
+    before the hand has turned ``loose_angle`` the turn has stalled ("stalled": back off,
+    open, lift the empty hand); once the hand has turned ``loose_angle`` the screw is
+    loose (phase ``turn_out``). While turning out it watches the pull's spring stretch:
+    the tooth passing the thread start lets the pulled screw jump up ("free": stop, lift
+    the screw out)."""
+
+    def __init__(self, task, robot, S, q0, times, z_seat, pull, sim, screw, grip, seat, hole_true):
+        super().__init__(task, robot, S, q0, times, (z_seat, z_seat), sim, screw, grip, hole_true)
+        self.z_seat, self.pull, self.seat = z_seat, pull, seat
+        self.z = self.depth = self.z_stand = z_seat
+        self.psi = self.psi_meas = self.psi_hold = self.psi_stand = task.wrist_cw - _TIGHTEN_START
+        self.t_first = None
+        self.tightened_angle = None  # rad the hand turned clockwise while tightening
+        self.Krot = float(robot.cart_stiffness_rot)
+        self.loose = self.stalled = self.freed = False
+        self.psi_grasp = None
+        self.turn_t0 = self.loose_t = self.stall_t = self.free_t = None
+        self.torque_max = 0.0  # largest impedance torque K_rot * lag before the screw turned, N m
+        self.s_max = 0.0
+        self.rot_hist = []  # screw_rot per recorded step, rad
+        self.seat_force0 = None  # the seat's normal force on the head at t = 0, N
+
+    @property
+    def phases(self):
+        m = self.marks
+        return [["grasp", 0.0], ["breakaway", m["breakaway"]], ["turn_out", m["turn_out"]], ["lift", m["lift"]]]
+
+    def program(self):
+        task, p = self.task, self.task.pitch
+        psi0, zs = self.psi_hold, self.z_seat
+        # the gripper has closed on the seated screw's head: stand while the grip settles
+        yield _Seg("grasp", self.t_insert, psi0, psi0, zs, zs)
+        self.marks["breakaway"] = self.now
+        # the pull on top of the hand's free-motion force (the model's error: it sags)
+        pull = self.pull - self.f_base
+        yield _Seg("load", task.unload_time, psi0, psi0, self.z, self.depth - pull / self.Kz, z_prof="linear")
+        max_turn = 2 * math.pi * (task.bolt_turns + 0.5)
+        self.psi_grasp = self.psi_meas
+        # breakaway: a slow turn (the arm's own lag stays far below the stall torque)
+        b = 2 * task.loose_angle
+        got = yield _Seg("break", b / task.breakaway_speed + task.speed_ramp, self.psi, self.psi - b, self.z,
+                         self.z - p * b / (2 * math.pi), psi_prof="trapezoid", z_prof="trapezoid")
+        turned = b
+        if got == "stalled":
+            self.marks["turn_out"] = self.now
+            # take the torque off (the set-point back to the hand), open, lift the hand
+            yield _Seg("back_off", task.stop_time, self.psi, self.psi_meas, self.z, self.depth, z_prof="linear",
+                       z_ff=False)
+            self.marks["lift"] = self.now
+            yield _Seg("lift", task.lift_time, self.psi, self.psi, self.z, self.z - task.lift_height, event="release")
+            yield _Seg("hold", self.t_hold, self.psi, self.psi, self.z, self.z)
+            return
+        # the first stroke to the wrist's counter-clockwise end
+        A = self.psi - (task.wrist_ccw + 0.5 * task.unscrew_speed * task.stop_time)
+        while True:
+            todo = min(A, max_turn - turned)
+            A = task._search_stroke()
+            T = todo / task.unscrew_speed + task.speed_ramp
+            # the depth set-point rises with the thread's lead: the pull stays as loaded
+            got = yield _Seg("turn", T, self.psi, self.psi - todo, self.z, self.z - p * todo / (2 * math.pi),
+                             psi_prof="trapezoid", z_prof="trapezoid")
+            if got == "free":
+                yield _Seg("stop", task.stop_time, self.psi, None, self.z, self.z, psi_prof="stop", z_prof="linear",
+                           v0=self.dpsi)
+                break
+            turned += todo
+            if turned >= max_turn - 1e-9:
+                break
+            yield from self.regrasp(task.wrist_cw, pull=pull)
+        self.marks.setdefault("turn_out", self.now)
+        self.marks["lift"] = self.now
+        yield _Seg("lift", task.lift_time, self.psi, self.psi, self.z, self.z - task.lift_height)
+        yield _Seg("hold", self.t_hold, self.psi, self.psi, self.z, self.z)
+
+    def _begin(self, seg, t):
+        super()._begin(seg, t)
+        if seg.name == "break":
+            self.turn_t0 = t
+        if seg.name == "turn":
+            self.armed, self.s_max = False, 0.0
+
+    def command(self, k, t, state):
+        if t >= 0:
+            return super().command(k, t, state)
+        # before the recording: the screw is tightened by the torque-controlled turn (the
+        # set-point leads the hand's angle by the torque / K_rot), then the set-point
+        # stays where the hand stands (the robot's standstill and calibration)
+        if self.t_first is None:
+            self.t_first = t
+        tau = t - self.t_first
+        task = self.task
+        # angle-controlled: the play's angle plus ``tighten_overshoot``, then the set-point
+        # returns to the hand's angle (the torque comes off; the preload stays)
+        turn = 2 * math.pi * _TIGHTEN_PLAY / task.pitch + task.tighten_overshoot
+        T1 = turn / _TIGHTEN_SPEED + task.speed_ramp
+        dpsi = 0.0
+        if tau < T1:
+            f, fr = _profile("trapezoid", tau, T1, task.speed_ramp)
+            self.psi_hold, dpsi = self.psi_stand + turn * f, turn * fr
+            self.psi_tight = self.psi_hold
+        elif tau < T1 + _TIGHTEN_DOWN:
+            u = (tau - T1) / _TIGHTEN_DOWN
+            self.psi_hold = self.psi_tight + (self.psi_meas - self.psi_tight) * u
+        elif self.tightened_angle is None:
+            self.tightened_angle = self.psi_meas - self.psi_stand
+        self.z_cmd, self.pose = self.z_stand, state.pose
+        target_pos, q_des = self.tcp_target(self.psi_hold, self.z_stand)
+        self.q_null[-1] = self.q0[-1] + (self.psi_hold - self.psi_stand)
+        return Target(target_pos, q_des, np.concatenate((np.zeros(3), self.ez * dpsi)), self.q_null)
+
+    def _detect(self, t, depth):
+        seg, task, dt = self.seg, self.task, self.sim.timestep
+        if self.screw is not None and self.seat_force0 is None and t >= 0:
+            self.seat_force0 = self.sim.contact_force(self.screw, self.seat)
+            if self.seized is not None:  # the seat seizes once tightened (corrosion, galling)
+                self.seized[0].set_friction(self.seized[1], self.seized[2])
+        if seg is None or seg.name not in ("break", "turn"):
+            return
+        if not self.loose:
+            torque = self.Krot * (self.psi_meas - self.psi)  # counter-clockwise: set-point ahead below
+            self.torque_max = max(self.torque_max, torque)
+            if self.psi_grasp - self.psi_meas > task.loose_angle:
+                self.loose, self.loose_t = True, t + dt
+                self.marks["turn_out"] = t + dt
+            elif torque > task.stall_torque:
+                self.stalled, self.stall_t = True, t + dt
+                self._send("stalled", t + dt)
+            return
+        if self.freed:
+            return
+        # the pull's stretch of the impedance spring (N, above its free-motion value)
+        stretch = self.Kz * (depth - self.z_cmd) + self.f_base
+        if not self.armed and stretch > task.detect_force:
+            self.armed, self.s_max = True, stretch
+        if self.armed:
+            self.s_max = max(self.s_max, stretch)
+            if self.s_max - stretch > task.detect_drop * task.pitch * self.Kz:
+                self.freed, self.free_t = True, t + dt
+                self._send("free", t + dt)
+
+    def _send(self, what, t):
+        self.now = t
+        self.seg = self.gen.send(what)
+        self._begin(self.seg, t)
+
+    def _track_screw(self):
+        super()._track_screw()
+        self.rot_hist.append(self.screw_rot)
 
 
 class ScrewTask(Task):
@@ -363,7 +533,10 @@ class ScrewTask(Task):
     #: 0.6 mm off the thread before the grasp opened; pybullet trials: engagement within
     #: 0.02 s, final tip depth within 0.04 mm of version 3)
     version: ClassVar[int] = 4
+    #: the outcomes of ``operation: screw_in``; an instance with ``operation: unscrew`` has
+    #: ``UNSCREW_OUTCOMES`` as its ``outcomes``
     outcomes: ClassVar[tuple[str, ...]] = ("success_first_turn", "success_second_turn", "no_thread", "no_screw")
+    UNSCREW_OUTCOMES: ClassVar[tuple[str, ...]] = ("success_unscrewed", "seized", "no_screw")
     #: the wrist range, regrasp and speeds are the Panda's (joint 7 turns the screw)
     robots: ClassVar[tuple[str, ...]] = ("franka",)
     needs: ClassVar[tuple[str, ...]] = ("gripper",)
@@ -410,6 +583,17 @@ class ScrewTask(Task):
         "detect_drop": in_range(0.1, 0.9),
         "timing_jitter": in_range(0.0, 0.3),
         "solver_iterations": lambda v: None if isinstance(v, int) and not isinstance(v, bool) and v >= 1 else "an integer >= 1",
+        "operation": one_of("screw_in", "unscrew"),
+        "bolt_turns": in_range(0.5, 3.0),
+        "tighten_torque": positive,
+        "seized_friction": lambda v: None if isinstance(v, (int, float)) and 0 < v <= 1 else "a number in (0, 1]",
+        "stall_torque": positive,
+        "breakaway_speed": lambda v: None if isinstance(v, (int, float)) and 0 < v <= 2.61 else "a number in (0, 2.61] rad/s",
+        "unscrew_speed": lambda v: None if isinstance(v, (int, float)) and 0 < v <= 2.61 else "a number in (0, 2.61] rad/s",
+        "pull_force": positive,
+        "loose_angle": in_range(0.01, 1.0),
+        "lift_height": positive,
+        "lift_time": positive,
     }
 
     def __init__(self, diameter: float = 0.007, pitch: float = 0.00075, length: float = 0.012,
@@ -426,14 +610,22 @@ class ScrewTask(Task):
                  wrist_ccw: float = -3.5, regrasp_time: float = 2.0, unload_time: float = 0.15, stop_time: float = 0.3,
                  max_search_turns: float = 1.5, tighten_overshoot: float = 0.7, detect_force: float = 1.0,
                  detect_drop: float = 0.5, hold_time: float = 0.4, timing_jitter: float = 0.05,
-                 solver_iterations: int = 80):
+                 solver_iterations: int = 80, operation: str = "screw_in", bolt_turns: float = 1.5,
+                 tighten_torque: float = 0.3, seized_friction: float = 1.0, stall_torque: float = 0.45,
+                 breakaway_speed: float = 0.5, unscrew_speed: float = 2.5, pull_force: float = 3.0, loose_angle: float = 0.1,
+                 lift_height: float = 0.015, lift_time: float = 0.8):
         self._store_params(locals())
+        if operation == "unscrew":
+            self.outcomes = self.UNSCREW_OUTCOMES
 
     def _validate_extra(self) -> None:
         p = self.pitch
         if self.tooth_thickness + 2e-5 > p - self.ridge_thickness:
             raise ConfigError(f"screw: tooth_thickness={self.tooth_thickness!r} must be at least 0.02 mm below the "
                               f"groove (pitch - ridge_thickness = {p - self.ridge_thickness:.2e} m)")
+        if self.operation == "unscrew":
+            self._validate_unscrew()
+            return
         if self.thread_length < p * (self.engaged_turns + 1) + self.tooth_thickness + 3e-4:
             raise ConfigError("screw: thread_length must exceed pitch * (engaged_turns + 1) + tooth_thickness + 0.3 mm "
                               "(the unthreaded shank must stay above the thread when seated)")
@@ -455,6 +647,26 @@ class ScrewTask(Task):
                               "little for a second-turn outcome; raise search_gap or lower load_time")
         check_friction_spread(self)
 
+    def _validate_unscrew(self) -> None:
+        p = self.pitch
+        if self.thread_length < p * (self.bolt_turns + 1) + self.tooth_thickness + 3e-4:
+            raise ConfigError(f"screw: thread_length={self.thread_length!r} must exceed pitch * (bolt_turns + 1) + "
+                              f"tooth_thickness + 0.3 mm = {p * (self.bolt_turns + 1) + self.tooth_thickness + 3e-4:.2e} m "
+                              "(the unthreaded shank must stay above the thread when seated)")
+        if self.length <= self.thread_length:
+            raise ConfigError("screw: length (head underside to tip) must exceed thread_length")
+        if self.thread_depth <= self.clearance:
+            raise ConfigError("screw: thread_depth must exceed clearance (the tooth must overlap the ridge)")
+        if self.head_diameter < self.diameter + 2e-3:
+            raise ConfigError("screw: head_diameter must exceed diameter by at least 2 mm (it rests on the seat)")
+        if self.wrist_cw - self.wrist_ccw < 3.0:
+            raise ConfigError(f"screw: wrist_cw - wrist_ccw = {self.wrist_cw - self.wrist_ccw:.2f} rad is too small; "
+                              "allowed: at least 3 rad of wrist turn per grasp")
+        if self.lift_height <= self.length:
+            raise ConfigError(f"screw: lift_height={self.lift_height!r} must exceed length={self.length!r} "
+                              "(the lift takes the screw out of the hole)")
+        check_friction_spread(self)
+
     # -- geometry -------------------------------------------------------------------------
     @property
     def _r(self):
@@ -466,7 +678,8 @@ class ScrewTask(Task):
     def thread_start_depth(self) -> float:
         """Depth (m below the surface) of the ridge's start: the tooth drops in there, then
         ``engaged_turns`` revolutions bring the head onto the seat."""
-        return self.length - self.pitch * (1 + self.engaged_turns)
+        turns = self.bolt_turns if self.operation == "unscrew" else self.engaged_turns
+        return self.length - self.pitch * (1 + turns)
 
     def skill_frame(self, robot: Robot) -> np.ndarray:
         """Pose (7,) of S in B: believed hole centre on the surface, z into the hole."""
@@ -500,6 +713,8 @@ class ScrewTask(Task):
     # -- run ------------------------------------------------------------------------------
     def run(self, robot: Robot, backend: Backend, outcome: str, seed: int) -> Trial:
         self.check_run(robot, backend, outcome)
+        if self.operation == "unscrew":
+            return self._run_unscrew(robot, backend, outcome, seed)
         rng = np.random.default_rng(seed)
         off = sample_offset(rng, self.hole_offset_std, self.hole_offset_max)
         mu = sample_friction(rng, self.friction, self.friction_spread)
@@ -625,3 +840,168 @@ class ScrewTask(Task):
         ss = np.linspace(0.0, T, 4001)
         rot = np.array([self._stroke_angle(s, self.search_speed, T) for s in ss])
         return t + float(ss[min(np.searchsorted(rot, angle), len(ss) - 1)])
+
+    # -- unscrewing ---------------------------------------------------------------------
+    def breakaway_torque(self, tighten_torque: float, friction: float, seat_friction: float) -> tuple[float, float]:
+        """Coulomb estimates (preload N, breakaway torque N m) of a screw tightened with
+        ``tighten_torque`` (N m) at ``friction`` on the seat and the thread, whose seat's
+        coefficient is ``seat_friction`` when it is turned back: the torques are the
+        preload times the friction radii (the mean radius of the head's annulus on the
+        seat, the thread's contact radius) plus (tightening) or less (loosening) the
+        lead's share ``pitch / 2 pi``. Used for the seized trial's onset and as a figure
+        beside the measured peak."""
+        r_shank, r_core, r_tooth, r_ridge, r_wall = self._r
+        a, b = r_wall + self.countersink + 1e-4, self.head_diameter / 2
+        r_seat = 2.0 / 3.0 * (b ** 3 - a ** 3) / (b ** 2 - a ** 2)
+        r_thread = 0.5 * (r_core + r_tooth)
+        lead = self.pitch / (2 * math.pi)
+        preload = tighten_torque / (friction * (r_seat + r_thread) + lead)
+        return preload, preload * (seat_friction * r_seat + friction * r_thread - lead)
+
+    def _run_unscrew(self, robot, backend, outcome, seed) -> Trial:
+        rng = np.random.default_rng(seed)
+        off = sample_offset(rng, self.hole_offset_std, self.hole_offset_max)
+        mu = sample_friction(rng, self.friction, self.friction_spread)
+        jit = 1.0 + rng.uniform(-self.timing_jitter, self.timing_jitter, 3)
+        t_tight = self.tighten_torque * jit[2]  # the tightening torque, N m
+        # seized: the head galled / corroded on its seat after the tightening (the thread's
+        # friction as sampled)
+        seat_mu = self.seized_friction if outcome == "seized" else mu
+        noise_seed = int(rng.integers(2**31))
+        with backend.create(robot, seed=seed) as sim:
+            return self._unscrew(sim, robot, backend.plugin_name, outcome, seed, off, mu, seat_mu, t_tight,
+                                 (_GRASP_TIME * jit[0], self.hold_time * jit[1]), noise_seed)
+
+    def _unscrew(self, sim, robot, backend_name, outcome, seed, off, mu, seat_mu, t_tight, times, noise_seed):
+        model = sim.model
+        S = self.skill_frame(robot)
+        R_BS = quat_to_matrix(Q_DOWN)
+        ez = R_BS[:, 2]
+        hole_true = S[:3] + R_BS @ np.array([off[0], off[1], 0.0])
+        r_shank, r_core, r_tooth, r_ridge, r_wall = self._r
+        p, tt, rt = self.pitch, self.tooth_thickness, self.ridge_thickness
+        z_start = self.thread_start_depth()
+        tooth_half = 0.5 * self.tooth_width / (0.5 * (r_core + r_tooth))
+        # placed with the head on the seat and the tooth's upper face _TIGHTEN_PLAY below the
+        # lower face of the coil above it; the tightening takes the play up and presses the
+        # head into the compliant seat (the preload)
+        squeeze = 0.0
+        phi_t = 2 * math.pi * (self.length - tt - rt - _TIGHTEN_PLAY - z_start) / p  # helix angle of that coil, rad
+        stickout = self.grasp_offset + self.head_height / 2 + self.length
+        z_seat = self.length  # tip depth the robot believes: head on the seat
+        start = np.concatenate((S[:3] + ez * (z_seat - stickout),
+                                quat_mul(Q_DOWN, quat_about_z(self.wrist_cw - _TIGHTEN_START))))
+        q0 = reach(model, start, np.asarray(robot.home, float), robot, "screw", S, "hole_position")
+        sim.reset(q0)
+        sim.raise_solver_iterations(self.solver_iterations)
+
+        body_pose = tuple(hole_true) + tuple(Q_DOWN)
+        coil_turns = 1 + self.bolt_turns + (2 * tooth_half + 0.6) / (2 * math.pi)
+        depth = z_start + p * (coil_turns + 1) + 1e-3
+        hole = thread.hole_shapes(pitch=p, z_start=z_start, turns=coil_turns, r_ridge=r_ridge, r_wall=r_wall,
+                                  ridge_thickness=rt, depth=depth, countersink=self.countersink,
+                                  n_seg=self.n_segments, r_contact=0.5 * (r_core + r_tooth))
+        for i in range(0, len(hole), 16):
+            sim.add_body(hole[i:i + 16], body_pose, friction=mu, rgba=(0.6, 0.6, 0.65, 1))
+        seat = sim.add_body(thread.seat_shapes(r_hole=r_wall + self.countersink), body_pose, friction=mu,
+                            contact_stiffness=self.seat_stiffness, contact_damping=self.seat_damping,
+                            rgba=(0.4, 0.4, 0.5, 1))
+        sim.set_gripper(self.head_diameter)
+        screw = grip = None
+        if outcome != "no_screw":
+            shapes = thread.screw_shapes(head_radius=self.head_diameter / 2, head_height=self.head_height,
+                                         shank_radius=r_shank, length=self.length, thread_length=self.thread_length,
+                                         core_radius=r_core, tooth_radius=r_tooth, tooth_width=self.tooth_width,
+                                         tooth_thickness=tt, tooth_angle=phi_t % (2 * math.pi), pitch=p)
+            vol = (math.pi * (self.head_diameter / 2) ** 2 * self.head_height
+                   + math.pi * r_shank ** 2 * (self.length - self.thread_length)
+                   + math.pi * r_core ** 2 * self.thread_length)
+            pose = tuple(hole_true + ez * (squeeze - self.head_height / 2)) + tuple(Q_DOWN)
+            screw = sim.add_body(shapes, pose, mass=_STAINLESS_DENSITY * vol, friction=1.0, rgba=(0.8, 0.8, 0.85, 1))
+            # held where it sits: the weld puts the arm's mass behind the screw, so that the
+            # seat's compliant contact keeps the preload (a free screw squeezed between the
+            # seat and the thread lets it go within a step on pybullet, measured)
+            grip = sim.attach_to_ee(screw)
+
+        pull = self.pull_force * 1.0
+        skill = _UnscrewSkill(self, robot, S, q0, times, z_seat, pull, sim, screw, grip, seat, hole_true)
+        skill.seized = (sim, seat, seat_mu) if outcome == "seized" else None
+        rec = rollout(sim, robot, CartesianImpedance(robot, model, q0), skill,
+                      settle_time=self.settle_time + self._tighten_time())
+        final_depth = None
+        if screw is not None:
+            final_depth = float((sim.body_pose(screw)[:3] - hole_true) @ ez) + self.head_height / 2 + self.length
+        t_rec, signals = trial_signals(rec, robot, model, np.random.default_rng(noise_seed), S)
+        meta = skill_meta(self, robot, backend_name, outcome, seed, skill.phases, model, S)
+        meta.update(self._unscrew_meta(skill, t_rec, signals, final_depth, off, mu, seat_mu, t_tight, times,
+                                       squeeze))
+        label, onset, why = outcome, None, None
+        if outcome == "success_unscrewed":
+            if not skill.freed or final_depth is None or final_depth >= 0.0:
+                why = (f"the screw did not come out (released from the thread: {skill.freed}, final tip depth "
+                       f"{final_depth * 1e3:.2f} mm)")
+        elif outcome == "seized":
+            if not skill.stalled or abs(skill.screw_rot) > self.loose_angle:
+                why = f"the screw broke loose (turned {math.degrees(skill.screw_rot):.1f} deg, stall: {skill.stalled})"
+            else:
+                # when the nominal screw would have broken loose: the set-point's lead over
+                # the hand reaches the nominal breakaway torque / K_rot
+                lag = self.breakaway_torque(t_tight, mu, mu)[1] / float(robot.cart_stiffness_rot)
+                onset = skill.turn_t0 + self._time_to_stroke(lag, self.breakaway_speed, 2 * self.loose_angle)
+        else:  # no_screw: the turn meets no resistance from its start
+            onset = skill.turn_t0
+        if why is not None:
+            label, onset = UNACHIEVED, None
+            meta["requested"], meta["unachieved"] = outcome, why
+        return Trial(t=t_rec, signals=signals, label=label, onset=None if onset is None else float(onset), meta=meta)
+
+    def _tighten_time(self) -> float:
+        """Duration (s) of the tightening before an unscrewing trial."""
+        turn = 2 * math.pi * _TIGHTEN_PLAY / self.pitch + self.tighten_overshoot
+        return turn / _TIGHTEN_SPEED + self.speed_ramp + _TIGHTEN_DOWN
+
+    def _time_to_stroke(self, angle: float, speed: float, stroke: float) -> float:
+        """Time (s from its start) at which a turn ``stroke`` (rad) at ``speed`` has turned ``angle`` (rad)."""
+        T = stroke / speed + self.speed_ramp
+        ss = np.linspace(0.0, T, 4001)
+        rot = np.array([self._stroke_angle(s, speed, T) for s in ss])
+        return float(ss[min(np.searchsorted(rot, angle), len(ss) - 1)])
+
+    def _unscrew_meta(self, skill, t_rec, signals, final_depth, off, mu, seat_mu, t_tight, times, squeeze) -> dict:
+        """The unscrewing trial's own meta keys: the sampled variations and what the screw did."""
+        rise = None
+        if skill.screw is not None and skill.loose_t is not None and skill.free_t is not None:
+            t = np.arange(len(skill.tip_depth)) * skill.sim.timestep
+            i0 = int(np.searchsorted(t, skill.loose_t))
+            i1 = int(np.searchsorted(t, skill.free_t - 0.01))
+            rot = skill.rot_hist[i1] - skill.rot_hist[i0]
+            if abs(rot) > 1.0:
+                rise = float((skill.tip_depth[i0] - skill.tip_depth[i1]) / (-rot / (2 * math.pi)))
+        mz = signals["wrench_S"][:, 5]
+        t0 = skill.turn_t0
+        t1 = (skill.loose_t or skill.stall_t or t0) + 0.1
+        win = (t_rec >= t0) & (t_rec <= t1)
+        peak = float(mz[win][np.argmax(np.abs(mz[win]))]) if win.any() else None
+        return {
+            "operation": "unscrew",
+            "hole_offset_S": [float(off[0]), float(off[1])],
+            "friction": float(mu),
+            "seat_friction": float(seat_mu),
+            "tighten_torque": float(t_tight),  # N m, the torque-controlled tightening before the trial
+            "tightened_angle": skill.tightened_angle,  # rad the hand turned clockwise while tightening
+            "preload_model": float(self.breakaway_torque(t_tight, mu, seat_mu)[0]),  # N, Coulomb estimate
+            "seat_squeeze": float(squeeze),  # m, the head's placed penetration into the seat
+            "seat_force_start": None if skill.seat_force0 is None else float(skill.seat_force0),  # N, engine's
+            "timing": [float(x) for x in times],
+            "breakaway_torque_model": float(self.breakaway_torque(t_tight, mu, seat_mu)[1]),
+            "breakaway_torque_cmd": float(skill.torque_max),  # N m, impedance's K_rot * lag before the turn
+            "breakaway_mz_peak": peak,  # N m, estimated M_z (wrench_S) at its largest around the breakaway
+            "loose_time": skill.loose_t,
+            "stall_time": skill.stall_t,
+            "free_time": skill.free_t,  # the tooth left the thread start (the pulled screw jumped up)
+            "screw_turns": None if skill.screw is None else float(skill.screw_rot / (2 * math.pi)),
+            "rise_per_turn": rise,  # m the tip rose per counter-clockwise revolution while turned out
+            "final_tip_depth": final_depth,
+            "thread_start_depth": float(self.thread_start_depth()),
+            "out_of_hole": None if final_depth is None else bool(final_depth < 0.0),
+        }
