@@ -2,7 +2,9 @@
 outcome: the thread start drops in one revolution later on the second turn, the screw
 advances a pitch per turn only when engaged, and the drop shakes the wrench. The trial
 tests run on every backend the task supports (``ScrewTask.backends``); the others must
-refuse it."""
+refuse it. The unscrewing variant (``operation: unscrew``, on pybullet): the screw rises
+about a pitch per counter-clockwise revolution and comes out; a bolt longer than the
+robot believes stays in the thread."""
 import math
 
 import numpy as np
@@ -172,6 +174,64 @@ def test_mujoco_held_screw_contacts_are_newton_per_metre():
     assert held[0] == [] and held[1] < 0, held
     assert len(free[0]) == 1 and free[0][0] > 0 and free[1] > 0, free
     assert again[0] == [] and again[1] == pytest.approx(held[1], rel=1e-3)  # A0 follows the arm a little
+
+
+# the unscrewing variant, short: a bolt engaged 0.75 revolutions beyond the thread start
+UNSCREW = dict(FAST, operation="unscrew", bolt_turns=0.75, lift_time=0.5)
+UNSCREW_OUTCOMES = ("no_screw", "success_unscrewed", "long_bolt")  # the first is run twice (determinism)
+
+
+@pytest.fixture(scope="module")
+def unscrew_task():
+    return ScrewTask(**UNSCREW)
+
+
+@pytest.fixture(scope="module")
+def unscrew_trials(unscrew_task):
+    assert set(UNSCREW_OUTCOMES) == set(unscrew_task.outcomes)
+    return check_task(unscrew_task, Franka(), PyBulletBackend(), seed=0, outcomes=UNSCREW_OUTCOMES)
+
+
+def test_unscrew_rises_a_pitch_per_turn_and_comes_out(unscrew_task, unscrew_trials):
+    task, m = unscrew_task, unscrew_trials["success_unscrewed"].meta
+    # the simulation's truth: the tip's rise against the screw's counter-clockwise turns
+    # while held and pulled (the thread alone couples them)
+    assert 0.8 * task.pitch < m["rise_per_turn"] < 1.2 * task.pitch, m["rise_per_turn"]
+    assert m["free_time"] is not None and m["out_of_hole"] and m["final_tip_depth"] < -1e-3, m
+    assert m["screw_turns"] < -task.bolt_turns, m["screw_turns"]  # turned out counter-clockwise
+    assert m["loose_time"] < m["free_time"] < dict(m["phases"])["lift"] + 1e-9
+
+
+def test_unscrew_long_bolt_stays_in(unscrew_task, unscrew_trials):
+    """One revolution more of thread than the robot believes: its turn budget runs out
+    before the tooth leaves the thread and the lift cannot pull the screw out."""
+    task, tr = unscrew_task, unscrew_trials["long_bolt"]
+    m = tr.meta
+    assert m["free_time"] is None and not m["out_of_hole"], m
+    assert m["final_tip_depth"] > m["thread_start_depth"] + 0.5 * task.pitch, m["final_tip_depth"]
+    assert abs(m["screw_turns"] + task.bolt_turns + 0.5) < 0.1, m["screw_turns"]
+    assert 0.8 * task.pitch < m["rise_per_turn"] < 1.2 * task.pitch, m["rise_per_turn"]
+    assert tr.onset == pytest.approx(dict(m["phases"])["lift"])
+
+
+def test_unscrew_phases_and_no_screw(unscrew_trials):
+    for o, tr in unscrew_trials.items():
+        names = [p[0] for p in tr.meta["phases"]]
+        starts = [p[1] for p in tr.meta["phases"]]
+        assert names == ["grasp", "breakaway", "turn_out", "lift"], (o, names)
+        assert starts == sorted(starts), (o, starts)
+    tr = unscrew_trials["no_screw"]
+    assert tr.meta["final_tip_depth"] is None and tr.meta["free_time"] is None
+    assert tr.onset == pytest.approx(dict(tr.meta["phases"])["breakaway"], abs=0.2)
+
+
+def test_unscrew_bad_input_refused():
+    with pytest.raises(ConfigError, match="operation"):
+        ScrewTask(operation="twist").validate()
+    with pytest.raises(ConfigError, match="thread_length"):
+        ScrewTask(operation="unscrew", bolt_turns=2.5).validate()
+    with pytest.raises(ConfigError, match="outcome"):
+        ScrewTask(operation="unscrew").run(Franka(), PyBulletBackend(), "success_first_turn", 0)
 
 
 def test_config_keys_match_constructor():

@@ -42,3 +42,11 @@ detect_drop: 0.5  # 1, sinking of the TCP (in pitches) that the robot takes for 
 hold_time: 0.4  # s, duration of the final hold
 timing_jitter: 0.05  # 1, relative uniform jitter of insert time, hold time and push force
 solver_iterations: 80  # 1, pybullet constraint-solver iterations this scene needs (at least; 40 gives false drops, 20 lets the tooth slip off)
+operation: screw_in  # screw_in (the TPEM paper's search and tightening) or unscrew (a tightened bolt turned out and lifted)
+bolt_turns: 1.5  # rev, unscrew: thread engaged beyond the thread start when seated (the hole's thread start lies pitch * (1 + bolt_turns) above the tip)
+breakaway_speed: 0.5  # rad/s, unscrew: the slow counter-clockwise turn that breaks the screw loose
+unscrew_speed: 2.5  # rad/s, unscrew: counter-clockwise turning-out speed
+pull_force: 3.0  # N, unscrew: axial pull while turning out (the tooth bears on the coil above; its leaving the thread start is felt as a jump)
+loose_angle: 0.1  # rad, unscrew: hand turn after which the screw counts as broken loose
+lift_height: 0.015  # m, unscrew: lift after turning out (more than the screw's length)
+lift_time: 0.8  # s, unscrew: duration of the lift

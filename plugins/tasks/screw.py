@@ -140,11 +140,11 @@ _EDGE_MARGIN = 0.3
 _TOUCH_MARGIN = 0.35
 #: unscrewing: time (s) the robot stands with the seated screw in its closed gripper
 _GRASP_TIME = 0.2
-#: unscrewing, before the recording: the torque-controlled tightening's ramp up, hold and
-#: ramp down (s), the hand's angle before it (rad, counter-clockwise of ``wrist_cw``) and
-#: the tooth's axial play taken up by it (m)
+#: unscrewing, before the recording: the tightening's unloading time (s), the hand's angle
+#: before it (rad, counter-clockwise of ``wrist_cw``), the tooth's axial play it takes up
+#: (m) and its speed (rad/s)
 _TIGHTEN_DOWN, _TIGHTEN_START, _TIGHTEN_PLAY = 0.15, 1.2, 3e-5
-_TIGHTEN_SPEED = 1.0  # rad/s
+_TIGHTEN_SPEED = 1.0
 
 
 class _Seg:
@@ -364,29 +364,28 @@ class _ScrewSkill(Skill):
 
 
 class _UnscrewSkill(_ScrewSkill):
-    """The unscrewing program (``operation: unscrew``): approach the seated screw's head,
-    close, pull lightly and turn counter-clockwise. It senses the hand's angle lag behind
-    the set-point (the impedance's torque about z_S, K_rot * lag): above ``stall_torque``
-    before the hand has turned ``loose_angle`` the turn has stalled ("stalled": back off,
-    open, lift the empty hand); once the hand has turned ``loose_angle`` the screw is
-    loose (phase ``turn_out``). While turning out it watches the pull's spring stretch:
-    the tooth passing the thread start lets the pulled screw jump up ("free": stop, lift
-    the screw out)."""
+    """The unscrewing program (``operation: unscrew``). Before the recording the screw,
+    seated and held, is tightened (angle-controlled: the tooth's play plus
+    ``tighten_overshoot``) and the torque taken off. Then: ``grasp`` (stand), a light
+    pull (``pull_force``), ``breakaway``: a slow counter-clockwise turn of
+    2 ``loose_angle``; once the hand has turned ``loose_angle`` the screw is loose
+    (phase ``turn_out``): strokes at ``unscrew_speed`` to the wrist's counter-clockwise
+    end with regrasps between them, the depth set-point rising with the thread's lead.
+    The robot watches the pull's spring stretch: the tooth passing the thread start lets
+    the pulled screw jump up ("free": stop, ``lift`` the screw out). The turn gives up
+    after ``bolt_turns + 0.5`` revolutions and lifts."""
 
     def __init__(self, task, robot, S, q0, times, z_seat, pull, sim, screw, grip, seat, hole_true):
         super().__init__(task, robot, S, q0, times, (z_seat, z_seat), sim, screw, grip, hole_true)
         self.z_seat, self.pull, self.seat = z_seat, pull, seat
         self.z = self.depth = self.z_stand = z_seat
         self.psi = self.psi_meas = self.psi_hold = self.psi_stand = task.wrist_cw - _TIGHTEN_START
-        self.t_first = None
-        self.tightened_angle = None  # rad the hand turned clockwise while tightening
         self.Krot = float(robot.cart_stiffness_rot)
-        self.loose = self.stalled = self.freed = False
-        self.psi_grasp = None
-        self.turn_t0 = self.loose_t = self.stall_t = self.free_t = None
-        self.torque_max = 0.0  # largest impedance torque K_rot * lag before the screw turned, N m
+        self.t_first = self.tightened_angle = self.psi_grasp = None
+        self.loose = self.freed = False
+        self.turn_t0 = self.loose_t = self.free_t = None
         self.s_max = 0.0
-        self.rot_hist = []  # screw_rot per recorded step, rad
+        self.rot_hist, self.held_turn = [], []  # screw_rot per recorded step; held in a turn stroke
         self.seat_force0 = None  # the seat's normal force on the head at t = 0, N
 
     @property
@@ -394,32 +393,46 @@ class _UnscrewSkill(_ScrewSkill):
         m = self.marks
         return [["grasp", 0.0], ["breakaway", m["breakaway"]], ["turn_out", m["turn_out"]], ["lift", m["lift"]]]
 
+    def command(self, k, t, state):
+        if t >= 0:
+            return super().command(k, t, state)
+        # before the recording: the tightening, then the set-point stays where the hand
+        # stands (the robot's standstill and calibration)
+        if self.t_first is None:
+            self.t_first = t
+        tau, task = t - self.t_first, self.task
+        turn = 2 * math.pi * _TIGHTEN_PLAY / task.pitch + task.tighten_overshoot
+        T1 = turn / _TIGHTEN_SPEED + task.speed_ramp
+        dpsi = 0.0
+        if tau < T1:
+            f, fr = _profile("trapezoid", tau, T1, task.speed_ramp)
+            self.psi_hold, dpsi = self.psi_stand + turn * f, turn * fr
+            self.psi_tight = self.psi_hold
+        elif tau < T1 + _TIGHTEN_DOWN:  # the torque comes off: the set-point to the hand
+            u = (tau - T1) / _TIGHTEN_DOWN
+            self.psi_hold = self.psi_tight + (self.psi_meas - self.psi_tight) * u
+        elif self.tightened_angle is None:
+            self.tightened_angle = self.psi_meas - self.psi_stand
+        self.z_cmd, self.pose = self.z_stand, state.pose
+        target_pos, q_des = self.tcp_target(self.psi_hold, self.z_stand)
+        self.q_null[-1] = self.q0[-1] + (self.psi_hold - self.psi_stand)
+        return Target(target_pos, q_des, np.concatenate((np.zeros(3), self.ez * dpsi)), self.q_null)
+
     def program(self):
         task, p = self.task, self.task.pitch
         psi0, zs = self.psi_hold, self.z_seat
-        # the gripper has closed on the seated screw's head: stand while the grip settles
         yield _Seg("grasp", self.t_insert, psi0, psi0, zs, zs)
         self.marks["breakaway"] = self.now
-        # the pull on top of the hand's free-motion force (the model's error: it sags)
+        # the pull on top of the force the hand exerted while standing (f_base)
         pull = self.pull - self.f_base
         yield _Seg("load", task.unload_time, psi0, psi0, self.z, self.depth - pull / self.Kz, z_prof="linear")
         max_turn = 2 * math.pi * (task.bolt_turns + 0.5)
         self.psi_grasp = self.psi_meas
-        # breakaway: a slow turn (the arm's own lag stays far below the stall torque)
         b = 2 * task.loose_angle
-        got = yield _Seg("break", b / task.breakaway_speed + task.speed_ramp, self.psi, self.psi - b, self.z,
-                         self.z - p * b / (2 * math.pi), psi_prof="trapezoid", z_prof="trapezoid")
+        yield _Seg("break", b / task.breakaway_speed + task.speed_ramp, self.psi, self.psi - b, self.z,
+                   self.z - p * b / (2 * math.pi), psi_prof="trapezoid", z_prof="trapezoid")
         turned = b
-        if got == "stalled":
-            self.marks["turn_out"] = self.now
-            # take the torque off (the set-point back to the hand), open, lift the hand
-            yield _Seg("back_off", task.stop_time, self.psi, self.psi_meas, self.z, self.depth, z_prof="linear",
-                       z_ff=False)
-            self.marks["lift"] = self.now
-            yield _Seg("lift", task.lift_time, self.psi, self.psi, self.z, self.z - task.lift_height, event="release")
-            yield _Seg("hold", self.t_hold, self.psi, self.psi, self.z, self.z)
-            return
-        # the first stroke to the wrist's counter-clockwise end
+        # the first stroke to the wrist's counter-clockwise end, then full strokes
         A = self.psi - (task.wrist_ccw + 0.5 * task.unscrew_speed * task.stop_time)
         while True:
             todo = min(A, max_turn - turned)
@@ -445,59 +458,23 @@ class _UnscrewSkill(_ScrewSkill):
         super()._begin(seg, t)
         if seg.name == "break":
             self.turn_t0 = t
-        if seg.name == "turn":
+        elif seg.name == "turn":
             self.armed, self.s_max = False, 0.0
-
-    def command(self, k, t, state):
-        if t >= 0:
-            return super().command(k, t, state)
-        # before the recording: the screw is tightened by the torque-controlled turn (the
-        # set-point leads the hand's angle by the torque / K_rot), then the set-point
-        # stays where the hand stands (the robot's standstill and calibration)
-        if self.t_first is None:
-            self.t_first = t
-        tau = t - self.t_first
-        task = self.task
-        # angle-controlled: the play's angle plus ``tighten_overshoot``, then the set-point
-        # returns to the hand's angle (the torque comes off; the preload stays)
-        turn = 2 * math.pi * _TIGHTEN_PLAY / task.pitch + task.tighten_overshoot
-        T1 = turn / _TIGHTEN_SPEED + task.speed_ramp
-        dpsi = 0.0
-        if tau < T1:
-            f, fr = _profile("trapezoid", tau, T1, task.speed_ramp)
-            self.psi_hold, dpsi = self.psi_stand + turn * f, turn * fr
-            self.psi_tight = self.psi_hold
-        elif tau < T1 + _TIGHTEN_DOWN:
-            u = (tau - T1) / _TIGHTEN_DOWN
-            self.psi_hold = self.psi_tight + (self.psi_meas - self.psi_tight) * u
-        elif self.tightened_angle is None:
-            self.tightened_angle = self.psi_meas - self.psi_stand
-        self.z_cmd, self.pose = self.z_stand, state.pose
-        target_pos, q_des = self.tcp_target(self.psi_hold, self.z_stand)
-        self.q_null[-1] = self.q0[-1] + (self.psi_hold - self.psi_stand)
-        return Target(target_pos, q_des, np.concatenate((np.zeros(3), self.ez * dpsi)), self.q_null)
 
     def _detect(self, t, depth):
         seg, task, dt = self.seg, self.task, self.sim.timestep
         if self.screw is not None and self.seat_force0 is None and t >= 0:
             self.seat_force0 = self.sim.contact_force(self.screw, self.seat)
-            if self.seized is not None:  # the seat seizes once tightened (corrosion, galling)
-                self.seized[0].set_friction(self.seized[1], self.seized[2])
         if seg is None or seg.name not in ("break", "turn"):
             return
         if not self.loose:
-            torque = self.Krot * (self.psi_meas - self.psi)  # counter-clockwise: set-point ahead below
-            self.torque_max = max(self.torque_max, torque)
             if self.psi_grasp - self.psi_meas > task.loose_angle:
                 self.loose, self.loose_t = True, t + dt
                 self.marks["turn_out"] = t + dt
-            elif torque > task.stall_torque:
-                self.stalled, self.stall_t = True, t + dt
-                self._send("stalled", t + dt)
             return
-        if self.freed:
+        if self.freed or seg.name != "turn":
             return
-        # the pull's stretch of the impedance spring (N, above its free-motion value)
+        # the pull's stretch of the impedance spring (N, beyond the standstill's)
         stretch = self.Kz * (depth - self.z_cmd) + self.f_base
         if not self.armed and stretch > task.detect_force:
             self.armed, self.s_max = True, stretch
@@ -505,16 +482,14 @@ class _UnscrewSkill(_ScrewSkill):
             self.s_max = max(self.s_max, stretch)
             if self.s_max - stretch > task.detect_drop * task.pitch * self.Kz:
                 self.freed, self.free_t = True, t + dt
-                self._send("free", t + dt)
-
-    def _send(self, what, t):
-        self.now = t
-        self.seg = self.gen.send(what)
-        self._begin(self.seg, t)
+                self.now = t + dt
+                self.seg = self.gen.send("free")
+                self._begin(self.seg, t + dt)
 
     def _track_screw(self):
         super()._track_screw()
         self.rot_hist.append(self.screw_rot)
+        self.held_turn.append(self.seg.name == "turn" and self.loose and not self.freed)
 
 
 class ScrewTask(Task):
@@ -536,7 +511,7 @@ class ScrewTask(Task):
     #: the outcomes of ``operation: screw_in``; an instance with ``operation: unscrew`` has
     #: ``UNSCREW_OUTCOMES`` as its ``outcomes``
     outcomes: ClassVar[tuple[str, ...]] = ("success_first_turn", "success_second_turn", "no_thread", "no_screw")
-    UNSCREW_OUTCOMES: ClassVar[tuple[str, ...]] = ("success_unscrewed", "seized", "no_screw")
+    UNSCREW_OUTCOMES: ClassVar[tuple[str, ...]] = ("success_unscrewed", "long_bolt", "no_screw")
     #: the wrist range, regrasp and speeds are the Panda's (joint 7 turns the screw)
     robots: ClassVar[tuple[str, ...]] = ("franka",)
     needs: ClassVar[tuple[str, ...]] = ("gripper",)
@@ -585,9 +560,6 @@ class ScrewTask(Task):
         "solver_iterations": lambda v: None if isinstance(v, int) and not isinstance(v, bool) and v >= 1 else "an integer >= 1",
         "operation": one_of("screw_in", "unscrew"),
         "bolt_turns": in_range(0.5, 3.0),
-        "tighten_torque": positive,
-        "seized_friction": lambda v: None if isinstance(v, (int, float)) and 0 < v <= 1 else "a number in (0, 1]",
-        "stall_torque": positive,
         "breakaway_speed": lambda v: None if isinstance(v, (int, float)) and 0 < v <= 2.61 else "a number in (0, 2.61] rad/s",
         "unscrew_speed": lambda v: None if isinstance(v, (int, float)) and 0 < v <= 2.61 else "a number in (0, 2.61] rad/s",
         "pull_force": positive,
@@ -611,9 +583,8 @@ class ScrewTask(Task):
                  max_search_turns: float = 1.5, tighten_overshoot: float = 0.7, detect_force: float = 1.0,
                  detect_drop: float = 0.5, hold_time: float = 0.4, timing_jitter: float = 0.05,
                  solver_iterations: int = 80, operation: str = "screw_in", bolt_turns: float = 1.5,
-                 tighten_torque: float = 0.3, seized_friction: float = 1.0, stall_torque: float = 0.45,
-                 breakaway_speed: float = 0.5, unscrew_speed: float = 2.5, pull_force: float = 3.0, loose_angle: float = 0.1,
-                 lift_height: float = 0.015, lift_time: float = 0.8):
+                 breakaway_speed: float = 0.5, unscrew_speed: float = 2.5, pull_force: float = 3.0,
+                 loose_angle: float = 0.1, lift_height: float = 0.015, lift_time: float = 0.8):
         self._store_params(locals())
         if operation == "unscrew":
             self.outcomes = self.UNSCREW_OUTCOMES
@@ -662,6 +633,9 @@ class ScrewTask(Task):
         if self.wrist_cw - self.wrist_ccw < 3.0:
             raise ConfigError(f"screw: wrist_cw - wrist_ccw = {self.wrist_cw - self.wrist_ccw:.2f} rad is too small; "
                               "allowed: at least 3 rad of wrist turn per grasp")
+        if 2 * math.pi * _TIGHTEN_PLAY / p + self.tighten_overshoot > _TIGHTEN_START:
+            raise ConfigError(f"screw: tighten_overshoot={self.tighten_overshoot!r} is too large for the unscrewing's "
+                              f"tightening; allowed: at most {_TIGHTEN_START - 2 * math.pi * _TIGHTEN_PLAY / p:.2f} rad")
         if self.lift_height <= self.length:
             raise ConfigError(f"screw: lift_height={self.lift_height!r} must exceed length={self.length!r} "
                               "(the lift takes the screw out of the hole)")
@@ -842,37 +816,29 @@ class ScrewTask(Task):
         return t + float(ss[min(np.searchsorted(rot, angle), len(ss) - 1)])
 
     # -- unscrewing ---------------------------------------------------------------------
-    def breakaway_torque(self, tighten_torque: float, friction: float, seat_friction: float) -> tuple[float, float]:
-        """Coulomb estimates (preload N, breakaway torque N m) of a screw tightened with
-        ``tighten_torque`` (N m) at ``friction`` on the seat and the thread, whose seat's
-        coefficient is ``seat_friction`` when it is turned back: the torques are the
-        preload times the friction radii (the mean radius of the head's annulus on the
-        seat, the thread's contact radius) plus (tightening) or less (loosening) the
-        lead's share ``pitch / 2 pi``. Used for the seized trial's onset and as a figure
-        beside the measured peak."""
+    def breakaway_torque(self, preload: float, friction: float) -> float:
+        """Coulomb estimate (N m) of the counter-clockwise torque that breaks a screw
+        loose that ``preload`` (N) clamps: ``friction`` times the preload at the mean
+        radius of the head's annulus on the seat and at the thread's contact radius,
+        less the lead's share ``preload * pitch / 2 pi``: a figure beside the measured
+        peak (``preload`` from the engine's seat force)."""
         r_shank, r_core, r_tooth, r_ridge, r_wall = self._r
         a, b = r_wall + self.countersink + 1e-4, self.head_diameter / 2
         r_seat = 2.0 / 3.0 * (b ** 3 - a ** 3) / (b ** 2 - a ** 2)
         r_thread = 0.5 * (r_core + r_tooth)
-        lead = self.pitch / (2 * math.pi)
-        preload = tighten_torque / (friction * (r_seat + r_thread) + lead)
-        return preload, preload * (seat_friction * r_seat + friction * r_thread - lead)
+        return preload * (friction * (r_seat + r_thread) - self.pitch / (2 * math.pi))
 
     def _run_unscrew(self, robot, backend, outcome, seed) -> Trial:
         rng = np.random.default_rng(seed)
         off = sample_offset(rng, self.hole_offset_std, self.hole_offset_max)
         mu = sample_friction(rng, self.friction, self.friction_spread)
-        jit = 1.0 + rng.uniform(-self.timing_jitter, self.timing_jitter, 3)
-        t_tight = self.tighten_torque * jit[2]  # the tightening torque, N m
-        # seized: the head galled / corroded on its seat after the tightening (the thread's
-        # friction as sampled)
-        seat_mu = self.seized_friction if outcome == "seized" else mu
+        jit = 1.0 + rng.uniform(-self.timing_jitter, self.timing_jitter, 2)
         noise_seed = int(rng.integers(2**31))
         with backend.create(robot, seed=seed) as sim:
-            return self._unscrew(sim, robot, backend.plugin_name, outcome, seed, off, mu, seat_mu, t_tight,
+            return self._unscrew(sim, robot, backend.plugin_name, outcome, seed, off, mu,
                                  (_GRASP_TIME * jit[0], self.hold_time * jit[1]), noise_seed)
 
-    def _unscrew(self, sim, robot, backend_name, outcome, seed, off, mu, seat_mu, t_tight, times, noise_seed):
+    def _unscrew(self, sim, robot, backend_name, outcome, seed, off, mu, times, noise_seed):
         model = sim.model
         S = self.skill_frame(robot)
         R_BS = quat_to_matrix(Q_DOWN)
@@ -882,13 +848,16 @@ class ScrewTask(Task):
         p, tt, rt = self.pitch, self.tooth_thickness, self.ridge_thickness
         z_start = self.thread_start_depth()
         tooth_half = 0.5 * self.tooth_width / (0.5 * (r_core + r_tooth))
-        # placed with the head on the seat and the tooth's upper face _TIGHTEN_PLAY below the
-        # lower face of the coil above it; the tightening takes the play up and presses the
-        # head into the compliant seat (the preload)
-        squeeze = 0.0
-        phi_t = 2 * math.pi * (self.length - tt - rt - _TIGHTEN_PLAY - z_start) / p  # helix angle of that coil, rad
+        # long_bolt: one revolution more of thread than the robot believes (a longer bolt
+        # in the same hole: the tip and the thread reach a pitch deeper)
+        extra = p if outcome == "long_bolt" else 0.0
+        length, thread_length = self.length + extra, self.thread_length + extra
+        # placed with the head on the seat and the tooth's upper face _TIGHTEN_PLAY below
+        # the lower face of the coil above it; the tightening takes the play up and
+        # presses the head into the compliant seat (the preload)
+        phi_t = 2 * math.pi * (length - tt - rt - _TIGHTEN_PLAY - z_start) / p  # helix angle of that coil, rad
         stickout = self.grasp_offset + self.head_height / 2 + self.length
-        z_seat = self.length  # tip depth the robot believes: head on the seat
+        z_seat = self.length  # the tip depth the robot believes: head on the seat
         start = np.concatenate((S[:3] + ez * (z_seat - stickout),
                                 quat_mul(Q_DOWN, quat_about_z(self.wrist_cw - _TIGHTEN_START))))
         q0 = reach(model, start, np.asarray(robot.home, float), robot, "screw", S, "hole_position")
@@ -896,7 +865,7 @@ class ScrewTask(Task):
         sim.raise_solver_iterations(self.solver_iterations)
 
         body_pose = tuple(hole_true) + tuple(Q_DOWN)
-        coil_turns = 1 + self.bolt_turns + (2 * tooth_half + 0.6) / (2 * math.pi)
+        coil_turns = 1 + self.bolt_turns + extra / p + (2 * tooth_half + 0.6) / (2 * math.pi)
         depth = z_start + p * (coil_turns + 1) + 1e-3
         hole = thread.hole_shapes(pitch=p, z_start=z_start, turns=coil_turns, r_ridge=r_ridge, r_wall=r_wall,
                                   ridge_thickness=rt, depth=depth, countersink=self.countersink,
@@ -910,44 +879,41 @@ class ScrewTask(Task):
         screw = grip = None
         if outcome != "no_screw":
             shapes = thread.screw_shapes(head_radius=self.head_diameter / 2, head_height=self.head_height,
-                                         shank_radius=r_shank, length=self.length, thread_length=self.thread_length,
+                                         shank_radius=r_shank, length=length, thread_length=thread_length,
                                          core_radius=r_core, tooth_radius=r_tooth, tooth_width=self.tooth_width,
                                          tooth_thickness=tt, tooth_angle=phi_t % (2 * math.pi), pitch=p)
             vol = (math.pi * (self.head_diameter / 2) ** 2 * self.head_height
-                   + math.pi * r_shank ** 2 * (self.length - self.thread_length)
-                   + math.pi * r_core ** 2 * self.thread_length)
-            pose = tuple(hole_true + ez * (squeeze - self.head_height / 2)) + tuple(Q_DOWN)
+                   + math.pi * r_shank ** 2 * (length - thread_length) + math.pi * r_core ** 2 * thread_length)
+            pose = tuple(hole_true - ez * self.head_height / 2) + tuple(Q_DOWN)
             screw = sim.add_body(shapes, pose, mass=_STAINLESS_DENSITY * vol, friction=1.0, rgba=(0.8, 0.8, 0.85, 1))
-            # held where it sits: the weld puts the arm's mass behind the screw, so that the
-            # seat's compliant contact keeps the preload (a free screw squeezed between the
-            # seat and the thread lets it go within a step on pybullet, measured)
+            # held where it sits (the gripper has closed on the head): the weld puts the
+            # arm's mass behind the screw, so that the contacts keep the tightening's
+            # preload (a free 6.5 g screw squeezed between the seat and the thread lets it
+            # go within a step on pybullet, measured)
             grip = sim.attach_to_ee(screw)
 
-        pull = self.pull_force * 1.0
-        skill = _UnscrewSkill(self, robot, S, q0, times, z_seat, pull, sim, screw, grip, seat, hole_true)
-        skill.seized = (sim, seat, seat_mu) if outcome == "seized" else None
+        skill = _UnscrewSkill(self, robot, S, q0, times, z_seat, float(self.pull_force), sim, screw, grip, seat,
+                              hole_true)
         rec = rollout(sim, robot, CartesianImpedance(robot, model, q0), skill,
                       settle_time=self.settle_time + self._tighten_time())
         final_depth = None
         if screw is not None:
-            final_depth = float((sim.body_pose(screw)[:3] - hole_true) @ ez) + self.head_height / 2 + self.length
+            final_depth = float((sim.body_pose(screw)[:3] - hole_true) @ ez) + self.head_height / 2 + length
         t_rec, signals = trial_signals(rec, robot, model, np.random.default_rng(noise_seed), S)
         meta = skill_meta(self, robot, backend_name, outcome, seed, skill.phases, model, S)
-        meta.update(self._unscrew_meta(skill, t_rec, signals, final_depth, off, mu, seat_mu, t_tight, times,
-                                       squeeze))
+        meta.update(self._unscrew_meta(skill, t_rec, signals, final_depth, off, mu, times, z_start, length))
         label, onset, why = outcome, None, None
+        out = final_depth is not None and final_depth < 0.0
         if outcome == "success_unscrewed":
-            if not skill.freed or final_depth is None or final_depth >= 0.0:
-                why = (f"the screw did not come out (released from the thread: {skill.freed}, final tip depth "
-                       f"{final_depth * 1e3:.2f} mm)")
-        elif outcome == "seized":
-            if not skill.stalled or abs(skill.screw_rot) > self.loose_angle:
-                why = f"the screw broke loose (turned {math.degrees(skill.screw_rot):.1f} deg, stall: {skill.stalled})"
+            if not (skill.freed and out):
+                why = f"the screw did not come out (released from the thread: {skill.freed}, out: {out})"
+        elif outcome == "long_bolt":
+            if skill.freed or out or final_depth <= z_start:
+                why = f"the long bolt left the thread (released: {skill.freed}, final tip depth {final_depth:.4f} m)"
             else:
-                # when the nominal screw would have broken loose: the set-point's lead over
-                # the hand reaches the nominal breakaway torque / K_rot
-                lag = self.breakaway_torque(t_tight, mu, mu)[1] / float(robot.cart_stiffness_rot)
-                onset = skill.turn_t0 + self._time_to_stroke(lag, self.breakaway_speed, 2 * self.loose_angle)
+                # when the bolt the robot believes in would have left the thread: its tooth
+                # past the thread start, nominally
+                onset = skill.marks["lift"]
         else:  # no_screw: the turn meets no resistance from its start
             onset = skill.turn_t0
         if why is not None:
@@ -960,48 +926,38 @@ class ScrewTask(Task):
         turn = 2 * math.pi * _TIGHTEN_PLAY / self.pitch + self.tighten_overshoot
         return turn / _TIGHTEN_SPEED + self.speed_ramp + _TIGHTEN_DOWN
 
-    def _time_to_stroke(self, angle: float, speed: float, stroke: float) -> float:
-        """Time (s from its start) at which a turn ``stroke`` (rad) at ``speed`` has turned ``angle`` (rad)."""
-        T = stroke / speed + self.speed_ramp
-        ss = np.linspace(0.0, T, 4001)
-        rot = np.array([self._stroke_angle(s, speed, T) for s in ss])
-        return float(ss[min(np.searchsorted(rot, angle), len(ss) - 1)])
-
-    def _unscrew_meta(self, skill, t_rec, signals, final_depth, off, mu, seat_mu, t_tight, times, squeeze) -> dict:
+    def _unscrew_meta(self, skill, t_rec, signals, final_depth, off, mu, times, z_start, length) -> dict:
         """The unscrewing trial's own meta keys: the sampled variations and what the screw did."""
         rise = None
-        if skill.screw is not None and skill.loose_t is not None and skill.free_t is not None:
-            t = np.arange(len(skill.tip_depth)) * skill.sim.timestep
-            i0 = int(np.searchsorted(t, skill.loose_t))
-            i1 = int(np.searchsorted(t, skill.free_t - 0.01))
-            rot = skill.rot_hist[i1] - skill.rot_hist[i0]
-            if abs(rot) > 1.0:
-                rise = float((skill.tip_depth[i0] - skill.tip_depth[i1]) / (-rot / (2 * math.pi)))
+        if skill.screw is not None:
+            held = np.array(skill.held_turn, bool)
+            if held.sum() > 200:
+                rot = np.array(skill.rot_hist)[held]
+                tip = np.array(skill.tip_depth)[held]
+                if np.ptp(rot) > 1.0:
+                    # the tip's rise (m) per counter-clockwise revolution while held and pulled
+                    rise = float(np.polyfit(-rot / (2 * math.pi), -tip, 1)[0])
         mz = signals["wrench_S"][:, 5]
         t0 = skill.turn_t0
-        t1 = (skill.loose_t or skill.stall_t or t0) + 0.1
+        t1 = (skill.loose_t or t0) + 0.1
         win = (t_rec >= t0) & (t_rec <= t1)
         peak = float(mz[win][np.argmax(np.abs(mz[win]))]) if win.any() else None
+        preload = skill.seat_force0
         return {
             "operation": "unscrew",
             "hole_offset_S": [float(off[0]), float(off[1])],
             "friction": float(mu),
-            "seat_friction": float(seat_mu),
-            "tighten_torque": float(t_tight),  # N m, the torque-controlled tightening before the trial
-            "tightened_angle": skill.tightened_angle,  # rad the hand turned clockwise while tightening
-            "preload_model": float(self.breakaway_torque(t_tight, mu, seat_mu)[0]),  # N, Coulomb estimate
-            "seat_squeeze": float(squeeze),  # m, the head's placed penetration into the seat
-            "seat_force_start": None if skill.seat_force0 is None else float(skill.seat_force0),  # N, engine's
             "timing": [float(x) for x in times],
-            "breakaway_torque_model": float(self.breakaway_torque(t_tight, mu, seat_mu)[1]),
-            "breakaway_torque_cmd": float(skill.torque_max),  # N m, impedance's K_rot * lag before the turn
+            "tightened_angle": skill.tightened_angle,  # rad the hand turned clockwise while tightening
+            "seat_force_start": None if preload is None else float(preload),  # N, the engine's, at t = 0
+            "breakaway_torque_model": None if preload is None else float(self.breakaway_torque(preload, mu)),
             "breakaway_mz_peak": peak,  # N m, estimated M_z (wrench_S) at its largest around the breakaway
             "loose_time": skill.loose_t,
-            "stall_time": skill.stall_t,
             "free_time": skill.free_t,  # the tooth left the thread start (the pulled screw jumped up)
             "screw_turns": None if skill.screw is None else float(skill.screw_rot / (2 * math.pi)),
-            "rise_per_turn": rise,  # m the tip rose per counter-clockwise revolution while turned out
+            "rise_per_turn": rise,
             "final_tip_depth": final_depth,
-            "thread_start_depth": float(self.thread_start_depth()),
+            "thread_start_depth": float(z_start),
+            "bolt_length": float(length),
             "out_of_hole": None if final_depth is None else bool(final_depth < 0.0),
         }
