@@ -1,7 +1,9 @@
 """Screwing of the TPEM paper on a Franka Emika Panda: a 7 mm stainless screw with a
 0.75 mm pitch, held in the gripper, is put into a threaded hole, turned
 counter-clockwise under an axial push until its thread drops into the start of the
-hole's thread, then turned clockwise and tightened against the seat.
+hole's thread, then turned clockwise and tightened against the seat. ``operation:
+unscrew`` is the reverse (the CITR paper's bolt unscrewing): a tightened screw is broken
+loose, turned out through regrasps and lifted out of the hole.
 
 Skill
     Calibration: the robot stands unloaded with the screw tip ``start_gap`` above the
@@ -27,6 +29,25 @@ Skill
     term towards the start posture (its wrist angle following the set-point), J and b
     from the *modelled* dynamics.
 
+Skill (``operation: unscrew``)
+    The screw sits in the hole, its thread engaged ``bolt_turns`` revolutions beyond the
+    thread start, the head on the seat, the gripper closed on it. Before the recording
+    (in the standstill, before the calibration's last part) the robot tightens it
+    angle-controlled (the tooth's 0.03 mm axial play plus ``tighten_overshoot``
+    clockwise, at 1 rad/s) and takes the torque off again (the set-point back to the
+    hand's angle): the preload is what the contacts keep (meta ``seat_force_start``, the
+    engine's seat force at t = 0). ``grasp``: stand. ``breakaway``: a pull of
+    ``pull_force`` (the set-point above the hand, beyond the standstill's force) and a
+    slow counter-clockwise turn of 2 ``loose_angle`` at ``breakaway_speed``; once the hand
+    has turned ``loose_angle`` the screw counts as loose (``turn_out``): strokes at
+    ``unscrew_speed`` to the wrist's counter-clockwise end with regrasps between them
+    (as above; the pull loaded again after each), the depth set-point rising a pitch per
+    revolution. The pull holds the tooth against the coil above it; when the tooth
+    passes the thread start nothing holds it and the screw jumps up to the set-point:
+    the robot takes a drop of the pull's spring stretch by more than ``detect_drop``
+    pitches for the release, stops and lifts (``lift``) the screw by ``lift_height`` in
+    ``lift_time``. The turn gives up after ``bolt_turns + 0.5`` revolutions and lifts.
+
 Outcomes
     success_first_turn   the thread start drops in within the first counter-clockwise
                          revolution of the search.
@@ -49,7 +70,32 @@ Outcomes
     second-turn share would be ``touch_angle / (2 pi)``, about 18 % with the defaults
     (the TPEM paper found 85 % of the threads on the first revolution).
 
-Signals (1 kHz, t from the start of ``insert``; B = robot base = world, S = skill frame)
+Outcomes (``operation: unscrew``; ``unachieved`` where the physics did not do it)
+    success_unscrewed    the tooth leaves the thread start (the release is felt) and the
+                         lift takes the screw out (final tip depth above the surface).
+    long_bolt            the bolt is a pitch longer than the robot believes (one more
+                         revolution of thread, the hole as before): the turn budget ends
+                         with the tooth still under a coil, the lift pulls it against the
+                         thread and the screw stays in. onset: the start of the lift
+                         (when the believed bolt would have come out).
+    no_screw             the gripper closed on nothing. onset: the start of the
+                         breakaway turn (no torque, no pull from there on).
+    Meta: ``rise_per_turn`` (m per counter-clockwise revolution while held and pulled,
+    a line fitted to the simulation's truth), ``loose_time``, ``free_time``,
+    ``screw_turns``, ``final_tip_depth``, ``out_of_hole``, ``seat_force_start``,
+    ``breakaway_torque_model`` (Coulomb: the seat force times the friction at the head's
+    and the thread's radii, less the lead's share) beside ``breakaway_mz_peak`` (the
+    estimated M_z at its largest around the breakaway).
+    Not simulated: a seized screw (one that does not break loose). Measured: the screw
+    broke loose at the same time whatever the friction (pybullet: seat 0.25 or 1.0;
+    MuJoCo: 0.25 or 0.91 on seat and thread, below). On pybullet the tightening leaves a
+    preload of only 7-8 N (the tooth sank 0.07 mm into the ridge carrying a few N: the
+    contacts yield like springs of roughly 1e5 N/m), a breakaway torque of about
+    0.016 N m, far below the 0.5 N m (K_rot times the lag) the impedance needs to start
+    the free hand turning; on MuJoCo the seat force is about 840 N, but its soft friction
+    lets the screw creep instead of sticking.
+
+Signals (1 kHz, t from the start of ``insert`` (unscrew: of ``grasp``); B = robot base = world, S = skill frame)
     q, dq, tau, tau_ext, pose_B_E, wrench_B as in the peg task (see plugins/tasks/peg.py
     and robot.signals). wrench_S (6): wrench_B in S axes (S: origin at the believed hole
     centre on the surface, z along the screw axis into the hole, x towards the hole's
@@ -105,6 +151,18 @@ MuJoCo (measured with tests/test_screw_task.py's short config, seeds 0-2, backen
     with 5 ms contacts) and, on seed 0, a false drop ended the search after 0.1 s. CPU
     time per trial (the thread's; median over the 12 trials, median of 3 interleaved
     passes): MuJoCo 2.0 s, pybullet 3.2 s.
+
+Unscrewing (measured with tests/test_screw_task.py's short unscrew config, bolt_turns 0.75)
+    Seeds 0-2, CPU time on 2 shared cores. pybullet: seat force after the tightening
+    7.4-8.0 N, Coulomb breakaway estimate 0.015-0.019 N m, estimated M_z at its largest
+    around the breakaway 0.045-0.091 N m (0.090 N m without a screw: the estimate's error
+    while the wrist starts to turn); rise 0.70-0.71 mm per revolution (pitch 0.75 mm;
+    long_bolt 0.65 mm), released at 5.71 s, final tip 4.6 mm above the surface; CPU per
+    trial 7.0-7.2 s (14.4 s for the first, with the warm-up), long_bolt 11.7 s, no_screw
+    1.9 s. MuJoCo: seat force 842 N, Coulomb estimate 1.6-2.2 N m, M_z peak 0.13-0.14 N m
+    (0.09 N m without a screw; 0.27 N m with friction 0.91 on seat and thread, loose at
+    the same time); rise 0.71-0.72 mm per revolution (long_bolt 0.66 mm), final tip
+    4.6-4.7 mm above the surface; CPU 3.7-4.6 s, long_bolt 4.5 s, no_screw 2.2 s.
 
 Source
     TPEM paper's screwing experiment (Franka Emika, stainless screw, counter-clockwise
