@@ -709,7 +709,8 @@ class ScrewTask(Task):
 
     def thread_start_depth(self) -> float:
         """Depth (m below the surface) of the ridge's start: the tooth drops in there, then
-        ``engaged_turns`` revolutions bring the head onto the seat."""
+        ``engaged_turns`` revolutions bring the head onto the seat (unscrew: the seated
+        bolt's thread reaches ``bolt_turns`` revolutions beyond it)."""
         turns = self.bolt_turns if self.operation == "unscrew" else self.engaged_turns
         return self.length - self.pitch * (1 + turns)
 
