@@ -9,14 +9,13 @@ _target_: plugins.protocols.citr_paper.CITRPaper
 # The paper's Table I: Franka 12 peg insertions, 2 Ethernet insertions, 2 lid leverings,
 # 3 bolt unscrewings; UR5e 4 Ethernet insertions, 6 pushes, 15 leverings; UR10e 38
 # insertions (three keys and a USB plug), 20 pushes. Box plugs with a latch (Ethernet,
-# USB) and unscrewing are not simulated yet: the key and the screw task stand in, with
-# no paper figure beside them.
+# USB) are not simulated yet: the key task stands in, with no paper figure beside it.
 groups:
   franka:
     - {name: peg_insertion, robot: franka, task: peg, count: 12, kind: insertion, paper: peg_insertion}
     - {name: key_insertion, robot: franka, task: key, count: 2, kind: insertion}
     - {name: lid_levering, robot: franka, task: lever, count: 2, kind: levering, paper: lid_levering}
-    - {name: screwing, robot: franka, task: screw, count: 3, kind: screwing}
+    - {name: bolt_unscrewing, robot: franka, task: screw, count: 3, kind: unscrewing, paper: bolt_unscrewing, params: {operation: unscrew}}
   ur:
     - {name: insertion, robot: ur5e, task: peg, count: 4, kind: insertion, paper: insertion}
     - {name: insertion, robot: ur10e, task: key, count: 38, kind: insertion, paper: insertion}

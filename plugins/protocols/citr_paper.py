@@ -73,18 +73,18 @@ PAPER_ACCURACY = {
 PAPER_SSIM = {"across": (0.54, 0.76), "within": (0.83, 0.96)}
 
 
-def _cls(name, robot, task, count, kind, paper=None):
+def _cls(name, robot, task, count, kind, paper=None, params=None):
     return {"name": name, "robot": robot, "task": task, "count": count, "kind": kind,
-            **({"paper": paper} if paper else {})}
+            **({"paper": paper} if paper else {}), **({"params": params} if params else {})}
 
 
 #: the default classes (conf/protocol/citr_paper.yaml says why these): the paper's Table I
-#: counts, the key and the screw standing in for the Ethernet plug and the unscrewing
+#: counts, the key standing in for the Ethernet plug
 DEFAULT_GROUPS = {
     "franka": [_cls("peg_insertion", "franka", "peg", 12, "insertion", "peg_insertion"),
                _cls("key_insertion", "franka", "key", 2, "insertion"),
                _cls("lid_levering", "franka", "lever", 2, "levering", "lid_levering"),
-               _cls("screwing", "franka", "screw", 3, "screwing")],
+               _cls("bolt_unscrewing", "franka", "screw", 3, "unscrewing", "bolt_unscrewing", {"operation": "unscrew"})],
     "ur": [_cls("insertion", "ur5e", "peg", 4, "insertion", "insertion"),
            _cls("insertion", "ur10e", "key", 38, "insertion", "insertion"),
            _cls("push", "ur5e", "push", 6, "push", "push"),
