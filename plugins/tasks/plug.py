@@ -120,7 +120,7 @@ from typing import ClassVar
 import numpy as np
 
 from framework.control import CartesianImpedance, Skill, Target, reach, rollout, skill_meta, trial_signals
-from framework.geometry import Q_DOWN, matrix_to_quat, min_jerk, quat_mul, quat_to_matrix
+from framework.geometry import Q_DOWN, matrix_to_quat, min_jerk, quat_to_matrix
 from framework.interfaces import Backend, Robot, Task
 from framework.params import in_range, non_negative, one_of, positive
 from framework.trial import UNACHIEVED, Trial
