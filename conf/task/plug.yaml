@@ -20,8 +20,9 @@ ramp_length: 0.004  # m, rj45: length of the tab's ramp along the plug axis
 land_length: 0.0025  # m, rj45: flat land between the ramp's top and the shoulder
 tab_offset: 0.006  # m, rj45: plug tip to the start of the tab's ramp
 tab_width: 0.006  # m, rj45: width of the tab (the jack's slot is 0.6 mm wider)
-follower_radius: 0.0015  # m, usb: radius of the detent follower (a capsule across the plug)
-follower_protrusion: 0.00095  # m, usb: how far the resting follower reaches into the bore past its wall
+follower_size: 0.002  # m, usb: side of the detent follower's square bar (across the plug)
+follower_angle: 0.61  # rad, usb: the follower's entry ramp to the insertion axis (35 degrees; the exit ramp 90 degrees - this)
+follower_protrusion: 0.00095  # m, usb: how far the resting follower's edge reaches into the bore past its wall
 follower_depth: 0.004  # m, usb: depth of the follower's axis below the receptacle face
 window_depth: 0.00025  # m, usb: depth of the detent window in the plug's face
 window_length: 0.002  # m, usb: length of the window along the plug axis

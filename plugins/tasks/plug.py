@@ -73,19 +73,27 @@ mechanism, all through the Sim contract)
             the socket and the rigid profile on the plug. The pair's force-deflection
             along the insertion axis is the same; the catch's mass (``latch_mass``)
             stands for the tab's.
-      usb   the follower is a capsule (radius ``follower_radius``, axis along K x)
-            reaching ``follower_protrusion`` into the bore at ``follower_depth``. The
-            plug is a U of boxes (the contact carrier below, two side rails around the
-            tongue) with a window ``window_depth`` deep and ``window_length`` long in
-            its -y face, where the follower sits at full depth. The plug's front edge
-            cams the follower out (the insertion peak), the follower slides along the
-            plug (friction), drops into the window (the detent) and holds the plug
-            against the tug until its window edge cams it out again (the extraction
-            force).
+      usb   the follower is a square bar (side ``follower_size``, along K x) turned so
+            that one edge reaches ``follower_protrusion`` past the bore's -y wall at
+            ``follower_depth``: the bent bump of a receptacle's detent spring, with an
+            entry ramp at ``follower_angle`` to the axis and a steeper exit ramp (90
+            degrees - follower_angle). The plug is a U of boxes (the contact carrier
+            below, two side rails around the tongue) with a window ``window_depth``
+            deep and ``window_length`` long in its -y face, where the follower sits at
+            full depth. The follower presses the plug against the opposite side; the
+            plug's front edge climbs the entry ramp (the insertion peak), the follower
+            slides along the plug (friction: the drop), falls into the window (the
+            detent) and holds the plug against the tug: pulling out, the window's edge
+            has to climb the steep exit ramp (the extraction force). (A round follower,
+            a capsule, was tried first: on Drake the plug's front edge stopped on it
+            without moving it, the box-capsule contact normal pointing along the axis.)
     The grasp is the Sim's rigid attachment of the plug body (mass ``plug_mass`` with
     inertia ``plug_inertia``: plug and clamped finger tips, as the key task's key). The
-    engine multiplies the friction coefficients of two bodies (pybullet) or takes the
-    larger (MuJoCo, Drake): the plug carries 1.0, housing and latch the sampled mu.
+    plug carries friction 1.0, housing and latch the sampled mu: every engine's rule of
+    combining two coefficients then gives the plug's contacts mu.
+    The RJ45 onset of ``upside_down`` is read from the simulated plug pose (the tab's
+    front passing the entry face), since the tab and the plug body are one rigid body
+    whose contacts with the housing the engines do not tell apart.
 
 Source
     The CITR paper's insertion classes (Ethernet insertions on the Franka and UR5e, a USB
@@ -138,7 +146,7 @@ _CATCH_PLAY = 3e-4  # m, axial play between the latched shoulder and the catch
 _RAIL = 0.001  # m, USB plug side rails (the shell's side walls), thickness along x
 _CARRIER_TOP = -5e-5  # m, top of the USB plug's contact carrier in P y
 _TONGUE_GAP_Y = 3e-4  # m, between the USB tongue and the plug's carrier and rails
-_FOLLOWER_LENGTH = 0.003  # m, USB follower capsule's cylinder length along x
+_FOLLOWER_LENGTH = 0.005  # m, USB follower bar's length along x (a detent spring's width: estimate)
 _UPSIDE_DOWN = (0.0, 0.0, 1.0, 0.0)  # 180 degrees about the plug axis
 
 #: the connectors: section (m), mating depth of the socket (m), the latch kind, and the
@@ -186,6 +194,8 @@ class _PlugSkill(Skill):
         self._target = Target(self.start.copy(), Q_DOWN)
         self._force = np.zeros(1)
         self.spring = task.spring
+        #: the lift (m, away from the plug) is +joint position for the RJ45 catch, - for the USB follower
+        self.sign = 1.0 if task.connector == "rj45" else -1.0
 
     def setpoints(self, t: np.ndarray) -> np.ndarray:
         """Tip depth (m) along S z at the times t (s, >= 0; array)."""
@@ -223,7 +233,8 @@ class _PlugSkill(Skill):
         if self.latch is not None:
             pre, rate = self.spring
             jp, jv = self.latch.states()
-            self._force[0] = -(pre + rate * jp[0]) - self.task.latch_damping * jv[0]
+            sgn = self.sign
+            self._force[0] = -sgn * (pre + rate * sgn * jp[0]) - self.task.latch_damping * jv[0]
             self.latch.apply(self._force)
         self._target.position = self.positions(np.array([t]))[0] if self._P is None else self._P[k]
         return self._target
@@ -234,7 +245,7 @@ class _PlugSkill(Skill):
         if self.plug is not None:
             self.depths.append(self.geom["tip_depth"]())
         if self.latch is not None:
-            self.lifts.append(float(self.latch.states()[0][0]))
+            self.lifts.append(self.sign * float(self.latch.states()[0][0]))
         probe = self.probe
         if probe is not None and self.onset is None:
             if probe[0] == "contact" and self.sim.in_contact(self.plug, probe[1]):
@@ -276,7 +287,8 @@ class PlugTask(Task):
         "land_length": non_negative,
         "tab_offset": positive,
         "tab_width": positive,
-        "follower_radius": positive,
+        "follower_size": positive,
+        "follower_angle": in_range(0.2, 0.75),
         "follower_protrusion": positive,
         "follower_depth": positive,
         "window_depth": positive,
@@ -300,7 +312,8 @@ class PlugTask(Task):
                  latch_preload: float | None = None, latch_rate: float | None = None, latch_damping: float = 5.0,
                  latch_mass: float = 0.02, latch_height: float = 0.0012, latch_engagement: float = 8e-4,
                  ramp_length: float = 0.004, land_length: float = 0.0025, tab_offset: float = 0.006,
-                 tab_width: float = 0.006, follower_radius: float = 0.0015, follower_protrusion: float = 9.5e-4,
+                 tab_width: float = 0.006, follower_size: float = 0.002,
+                 follower_angle: float = 0.61, follower_protrusion: float = 9.5e-4,
                  follower_depth: float = 0.004, window_depth: float = 2.5e-4, window_length: float = 0.002,
                  tongue_gap: float = 0.0015, push_force: float = 5.0, tug_force: float = 6.0,
                  start_gap: float = 0.003, settle_time: float = 0.3, approach_time: float = 0.4,
@@ -337,12 +350,15 @@ class PlugTask(Task):
         else:
             if self.window_depth >= self.follower_protrusion:
                 raise ConfigError("plug: window_depth must be below follower_protrusion (the follower rests in the window)")
-            if self.follower_protrusion >= self.follower_radius:
-                raise ConfigError("plug: follower_protrusion must be below follower_radius")
-            if not self.chamfer + self.follower_radius + 5e-4 < self.follower_depth \
-                    < c["depth"] - self.follower_radius - 5e-4:
-                raise ConfigError(f"plug: follower_depth must lie inside the socket (between the chamfer and "
-                                  f"{c['depth']} m, a follower radius + 0.5 mm from each)")
+            th, h = self.follower_angle, 0.5 * self.follower_size
+            reach_max = 2 * h * min(math.sin(th), math.cos(th)) - 1e-4
+            if self.follower_protrusion >= reach_max:
+                raise ConfigError(f"plug: follower_protrusion must be below {reach_max:.5f} m (the follower bar's "
+                                  "edge above its neighbours, less 0.1 mm), or the bar's body enters the bore")
+            z0, z1 = self._follower_span()
+            if z0 < self.chamfer + 5e-4 or z1 > c["depth"] - 0.5 * self.window_length - 5e-4:
+                raise ConfigError(f"plug: follower_depth {self.follower_depth} m puts the follower ({z0:.4f}-"
+                                  f"{z1:.4f} m deep) outside the receptacle's wall between the chamfer and the window")
             if self.tongue_gap >= self.follower_depth:
                 raise ConfigError("plug: tongue_gap must be below follower_depth")
         check_friction_spread(self)
@@ -414,8 +430,8 @@ class PlugTask(Task):
                 t_range = (ws, a + T) if s > 0 else (-a - T, -ws)
                 shapes += self._side(1, 1.0, b, t_range, deep, _SLOT_HEIGHT)
         else:
-            zf, wz = self.follower_depth, self.follower_radius + 3e-4
-            shapes += self._side(1, -1.0, b, (-a - T, a + T), [(ch, zf - wz), (zf + wz, D)], T)
+            z0, z1 = self._follower_span()
+            shapes += self._side(1, -1.0, b, (-a - T, a + T), [(ch, z0 - 3e-4), (z1 + 3e-4, D)], T)
             shapes += self._side(1, 1.0, b, (-a - T, a + T), deep, T)
         shapes.append(_box((-a - T, -b - T, D), (a + T, y_top, D + _FLOOR)))
         return shapes
@@ -453,7 +469,7 @@ class PlugTask(Task):
 
     def _latch_link(self, mu: float):
         """The latch's MechLink in K (joint position 0 = at rest on its limit)."""
-        from framework.scene import Capsule, MechLink
+        from framework.scene import Box, MechLink
         W, H, a, b, D = self._section()
         if self.connector == "rj45":
             e, h = self.latch_engagement, self.latch_height
@@ -461,14 +477,18 @@ class PlugTask(Task):
             z_c = shoulder_depth - _CATCH_PLAY - _CATCH_THICK / 2
             y_c = H / 2 + h - e + _CATCH_HEIGHT / 2
             half = (0.5 * self.tab_width - 5e-4, _CATCH_HEIGHT / 2, _CATCH_THICK / 2)
-            from framework.scene import Box
             return MechLink([Box(half)], "prismatic", (0.0, 1.0, 0.0), origin=(0.0, y_c, z_c) + _I,
                             mass=self.latch_mass, limits=(0.0, e + 0.001), friction=mu, rgba=(0.9, 0.9, 0.85, 1))
-        r = self.follower_radius
-        y_c = -b + self.follower_protrusion - r
-        cap = Capsule(r, _FOLLOWER_LENGTH, (0.0, 0.0, 0.0, 0.0, _S2, 0.0, _S2))  # axis along K x
-        return MechLink([cap], "prismatic", (0.0, -1.0, 0.0), origin=(0.0, y_c, self.follower_depth) + _I,
-                        mass=self.latch_mass, limits=(0.0, self.follower_protrusion + 5e-4), friction=mu,
+        # a square bar along K x turned about x so that one edge points into the bore: its
+        # faces beside that edge are the entry ramp (follower_angle to the axis) and the
+        # steeper exit ramp (90 degrees - follower_angle)
+        h, th = 0.5 * self.follower_size, self.follower_angle
+        y_c = -b + self.follower_protrusion - h * (math.cos(th) + math.sin(th))
+        z_c = self.follower_depth - h * (math.cos(th) - math.sin(th))
+        q = (-math.sin(th / 2), 0.0, 0.0, math.cos(th / 2))
+        bar = Box((0.5 * _FOLLOWER_LENGTH, h, h), (0.0, 0.0, 0.0) + q)
+        return MechLink([bar], "prismatic", (0.0, 1.0, 0.0), origin=(0.0, y_c, z_c) + _I,
+                        mass=self.latch_mass, limits=(-self.follower_protrusion - 5e-4, 0.0), friction=mu,
                         rgba=(0.8, 0.75, 0.5, 1))
 
     # -- run --------------------------------------------------------------------------------
@@ -513,13 +533,11 @@ class PlugTask(Task):
         else:
             sim.set_gripper(H)
             verts, boxes = self._plug_parts(with_latch=not (self.connector == "rj45" and outcome == "no_latch"))
-            if verts is None:  # the hull is the plug's first box, the others fixed to it
-                b0 = boxes[0]
-                hx, hy, hz = b0.half_extents
-                cx, cy, cz = b0.pose[:3]
-                verts = tuple((cx + sx * hx, cy + sy * hy, cz + sz * hz) for sx in (-1, 1) for sy in (-1, 1)
-                              for sz in (-1, 1))
-                boxes = boxes[1:]
+            if verts is None:
+                # the hull (add_rigid_body needs one) is the overmold's core behind the
+                # socket, inside the boxes: the mating parts stay boxes on every engine
+                L, z1 = self.plug_length, -(D + 0.002)
+                verts = tuple((sx * 0.25 * W, sy * 0.25 * H, z) for sx in (-1, 1) for sy in (-1, 1) for z in (-L, z1))
             plug = sim.add_rigid_body(ConvexHull(verts), boxes, mass=self.plug_mass, inertia=self.plug_inertia,
                                       friction=1.0)
             q_grasp = _UPSIDE_DOWN if outcome == "upside_down" else _I
@@ -565,7 +583,7 @@ class PlugTask(Task):
         if self.connector == "rj45":
             shoulder_depth = D - (self.tab_offset + self.ramp_length + self.land_length)
             return shoulder_depth - _CATCH_PLAY + self.tab_offset  # the ramp's start at the catch's deep face
-        return self.follower_depth - self.follower_radius
+        return self.follower_depth - self.follower_protrusion / math.tan(self.follower_angle)
 
     def _ride(self) -> tuple[tuple[float, float], float]:
         """((tip depths, m, over which the latch rides on the plug before the click), the
@@ -574,8 +592,15 @@ class PlugTask(Task):
         D = CONNECTORS[self.connector]["depth"]
         if self.connector == "rj45":
             return (D - _CATCH_PLAY - self.land_length + 3e-4, D - _CATCH_PLAY - 3e-4), self.latch_engagement
-        r = self.follower_radius
-        return (self.follower_depth + r, D - 0.5 * self.window_length - r), self.window_depth
+        z0, z1 = self._follower_span()
+        return (z1, D - 0.5 * self.window_length - (z1 - z0) / 2), self.window_depth
+
+    def _follower_span(self) -> tuple[float, float]:
+        """(first, last) depth (m) the USB follower bar occupies."""
+        h, th = 0.5 * self.follower_size, self.follower_angle
+        z_c = self.follower_depth - h * (math.cos(th) - math.sin(th))
+        e = h * (math.cos(th) + math.sin(th))
+        return z_c - e, z_c + e
 
     def _outcome_meta(self, skill, t_rec) -> dict:
         """The latch's story from the simulated states: depth reached, the lift while
@@ -616,7 +641,9 @@ class PlugTask(Task):
                 return (f"not latched after the tug: tip {1000 * meta['final_depth']:.2f} mm deep of "
                         f"{1000 * D:.1f}, latch lift {1000 * meta['latch_lift_final']:.2f} mm")
         elif outcome == "upside_down":
-            if onset is None or meta["insertion_depth"] > 0.5 * D:
+            # jammed: no deeper than the blocking part plus the tab's ramp (RJ45) or 1 mm (USB)
+            block = self.tab_offset + self.ramp_length if self.connector == "rj45" else self.tongue_gap + 0.001
+            if onset is None or meta["insertion_depth"] > block:
                 return f"the upside-down plug went {1000 * meta['insertion_depth']:.1f} mm in (no jam)"
         elif outcome == "no_latch":
             if meta["insertion_depth"] < D - 0.001:
