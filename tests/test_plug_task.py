@@ -143,3 +143,16 @@ def test_conf_keys_equal_constructor_params():
     cfg = yaml.safe_load(path.read_text())
     assert cfg.pop("_target_") == "plugins.tasks.plug.PlugTask"
     assert cfg == PlugTask.default_params()
+
+
+@pytest.mark.parametrize("robot_name", ["ur5e", "ur10e"])
+def test_the_ur_arms_latch_the_plug(robot_name):
+    """Any arm with a gripper runs the task: the UR5e (flange F/T sensor, 500 Hz) and the
+    UR10e (wrench from joint currents) click the RJ45 plug in and the tug leaves it in."""
+    from plugins.robots.ur import UR5e, UR10e
+
+    robot = {"ur5e": UR5e, "ur10e": UR10e}[robot_name]()
+    tr = _task("rj45").run(robot, PyBulletBackend(), "success", 0)
+    assert tr.label == "success" and tr.meta["rate"] == 500.0 and tr.meta["robot"] == robot_name
+    assert tr.meta["latched"] and tr.meta["final_depth"] > CONNECTORS["rj45"]["depth"] - 1e-3
+    assert ("ft_E" in tr.signals) == (robot_name == "ur5e")
