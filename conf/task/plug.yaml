@@ -4,8 +4,8 @@ socket_position: null  # m, believed socket entry centre in the base frame (skil
 socket_offset_std: 0.0001  # m, std of the true socket's x-y offset from the believed one
 socket_offset_max: 0.0003  # m, largest socket offset
 chamfer: 0.0005  # m, 45 degree entry chamfer on the bore's edges
-plug_length: 0.04  # m, plug with its overmold, tip to back
-plug_stickout: 0.028  # m, TCP (between the fingertips) to the plug tip
+plug_length: 0.045  # m, plug with its overmold, tip to back
+plug_stickout: 0.035  # m, TCP (between the fingertips) to the plug tip
 plug_mass: 0.03  # kg, plug with the clamped finger tips (for the solver, as the key task's key)
 plug_inertia: 1.0e-05  # kg m^2, principal moments of the plug body
 friction: 0.3  # 1, plastic on plastic / plated steel on steel friction coefficient (mean)
@@ -27,7 +27,7 @@ follower_depth: 0.004  # m, usb: depth of the follower's axis below the receptac
 window_depth: 0.00025  # m, usb: depth of the detent window in the plug's face
 window_length: 0.002  # m, usb: length of the window along the plug axis
 tongue_gap: 0.0015  # m, usb: depth of the receptacle tongue's front below the face
-push_force: 5.0  # N, push of the insertion set-point beyond full depth (plug on the socket floor)
+push_force: 10.0  # N, push of the insertion set-point beyond full depth (plug on the socket floor)
 tug_force: 6.0  # N, pull of the tug set-point on a plug held at full depth (below USB's 10 N minimum extraction)
 start_gap: 0.003  # m, plug tip distance in front of the socket face during calibration
 settle_time: 0.3  # s, standstill before the calibration window

@@ -8,7 +8,10 @@ Skill
     afterwards). Recording starts (t = 0) with ``approach``: the Cartesian impedance
     set-point brings the tip to the entry. ``insert`` moves it along S z to the full
     mating depth plus ``push_force`` / stiffness (min-jerk), so the plug ends pressed on
-    the socket floor with ``push_force``. ``hold`` keeps it, ``tug`` pulls the set-point
+    the socket floor with ``push_force``. (The latch presses the plug on the socket's
+    opposite side, so the push near full depth has to overcome friction on both sides,
+    about 2 mu x 11 N: with 5 N half of the RJ45 plugs stopped on the land.) ``hold``
+    keeps it, ``tug`` pulls the set-point
     back to ``tug_force`` / stiffness in front of the full depth (a latched plug is then
     pulled with about ``tug_force``, a loose one follows), ``check`` holds that. The
     set-point plan is precomputed for every cycle (``Skill.prepare``). Controller:
@@ -320,7 +323,7 @@ class PlugTask(Task):
 
     def __init__(self, connector: str = "rj45", socket_position: tuple | None = None,
                  socket_offset_std: float = 1e-4, socket_offset_max: float = 3e-4, chamfer: float = 5e-4,
-                 plug_length: float = 0.04, plug_stickout: float = 0.028, plug_mass: float = 0.03,
+                 plug_length: float = 0.045, plug_stickout: float = 0.035, plug_mass: float = 0.03,
                  plug_inertia: float = 1e-5, friction: float = 0.3, friction_spread: float = 0.05,
                  latch_preload: float | None = None, latch_rate: float | None = None, latch_damping: float = 5.0,
                  latch_mass: float = 0.02, latch_height: float = 0.0012, latch_engagement: float = 8e-4,
@@ -328,7 +331,7 @@ class PlugTask(Task):
                  tab_width: float = 0.006, follower_size: float = 0.002,
                  follower_angle: float = 0.61, follower_protrusion: float = 9.5e-4,
                  follower_depth: float = 0.004, window_depth: float = 2.5e-4, window_length: float = 0.002,
-                 tongue_gap: float = 0.0015, push_force: float = 5.0, tug_force: float = 6.0,
+                 tongue_gap: float = 0.0015, push_force: float = 10.0, tug_force: float = 6.0,
                  start_gap: float = 0.003, settle_time: float = 0.3, approach_time: float = 0.4,
                  insert_time: float = 2.0, hold_time: float = 0.3, tug_time: float = 0.8, check_time: float = 0.4,
                  timing_jitter: float = 0.05, solver_iterations: int = 50):
