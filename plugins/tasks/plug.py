@@ -11,9 +11,9 @@ Skill
     the socket floor with ``push_force``. (The latch presses the plug on the socket's
     opposite side, so the push near full depth has to overcome friction on both sides,
     about 2 mu x 11 N: with 5 N half of the RJ45 plugs stopped on the land.) ``hold``
-    keeps it, ``tug`` pulls the set-point
-    back to ``tug_force`` / stiffness in front of the full depth (a latched plug is then
-    pulled with about ``tug_force``, a loose one follows), ``check`` holds that. The
+    keeps it, ``tug`` pulls the set-point back to ``tug_force`` / stiffness in front of
+    the full depth (a latched plug is then pulled with about ``tug_force``, a loose one
+    follows), ``check`` holds that. The
     set-point plan is precomputed for every cycle (``Skill.prepare``). Controller:
     framework.control.CartesianImpedance, the robot's stiffness, the *modelled* dynamics.
 
@@ -104,9 +104,11 @@ Source
       usb   USB 2.0 specification, chapter 6 (Standard-A): plug shell 12.0 x 4.5 mm,
             receptacle opening 12.5 x 5.12 mm (clearances 0.5 and 0.62 mm). Insertion
             force at most 35 N, extraction force at least 10 N (the specification's
-            mechanical table, quoted from memory). Used here: a detent that gives about
-            15 N insertion peak and 8-12 N extraction (see below for what the engines
-            gave). The carrier, tongue and window sizes are estimates from drawings of
+            mechanical table, quoted from memory). Used here: a detent that gives
+            insertion peaks of 11-19 N (measured below) and, by its 55 degree exit
+            ramp, an extraction force of about (tan 55 + mu) / (1 - mu tan 55) = 3 times
+            its spring force, some 25-30 N (estimate; the tug pulls with 6 N only, so
+            it is not measured). The carrier, tongue and window sizes are estimates from drawings of
             common receptacles and plugs.
       rj45  8P8C modular plug (FCC 47 CFR 68.500, IEC 60603-7): plug width 11.68 mm
             (0.460 in); the body height (8.0 mm), the jack opening (0.25 mm clearance
@@ -119,22 +121,24 @@ Source
     about 8 N preload + 10 N/mm (both give insertion peaks of 5-20 N). Friction: plastic
     on plastic or plated steel on steel 0.3 (engineering tables give 0.2-0.5).
 
-Measured (Franka, default parameters, seeds 0-2; pybullet 3.2.7, MuJoCo 4.1, Drake 1.51+)
+Measured (Franka, default parameters, seeds 0-2; pybullet 3.2.7, MuJoCo 4.1, Drake)
     Insertion force peak: the largest press force of wrench_B (the robot's joint-torque
     estimate, +F_z in B) between the start of ``insert`` and the click, N:
                  pybullet     MuJoCo      Drake
-        usb      13.2-14.9    10.8-11.8   15.7-18.5
-        rj45      9.3-10.9     7.5-8.7     9.1-11.0
-    Every one of these trials latched (RJ45: the catch back on its limit behind the
-    shoulder, the plug 0.2-0.3 mm out of full depth under the tug; USB: the follower
-    0.07-0.09 mm lifted in the window, the plug 0-0.8 mm out: the window's play). After
-    the click the plug knocks on the socket floor (the arm's stored spring released):
-    the largest force of the whole insertion, 18-30 N (USB) and 26-39 N (RJ45). The
-    UR5e and UR10e (pybullet, seed 0) latch both plugs too; the UR10e's current-based
-    estimate shows +-5 N of noise and a 20 ms transient up to ~100 N where the USB plug
-    climbs the follower. Upside-down plugs jam at 1.4-1.5 mm (USB, on the tongue) and
-    7.4-7.8 mm (RJ45, the tab's ramp on the entry); latchless plugs come 1.5-1.9 mm back
-    out in the tug. One trial of 4 s takes 5-15 s on a loaded core.
+        usb      13.4-15.3    11.0-12.1   15.6-18.5
+        rj45      9.3-11.2     7.8-9.2     9.4-11.6
+    (Seeds 0-7 on pybullet with the tests' 1 s insertion: usb 14.0-18.0, rj45 9.3-17.5,
+    every one latched.) Every trial of the table latched: RJ45, the catch back on its
+    limit behind the shoulder, the plug 0.2-0.3 mm out of full depth under the tug; USB,
+    the follower 0.07-0.09 mm lifted in the window, the plug 0-0.8 mm out (the window's
+    play; MuJoCo 0.8 mm). After the click the plug knocks on the socket floor (the arm's
+    stored spring released): the largest force of the insertion, up to about 40 N. The
+    UR5e (flange sensor; pybullet, seed 0) latches both (peaks: usb 17.6 N, rj45
+    13.1 N), the UR10e too, but its current-based estimate has +-5 N of noise and
+    transients of 50-85 N for 20 ms while the plug moves (without a latch as well).
+    Upside-down plugs jam at 1.4-1.5 mm (USB, on the tongue) and 7.4-8.2 mm (RJ45, the
+    tab's ramp on the entry); latchless plugs come 1.5-1.9 mm back out in the tug. One
+    4 s trial takes 5-15 s on a loaded core.
 """
 from __future__ import annotations
 
