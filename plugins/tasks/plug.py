@@ -137,7 +137,8 @@ Measured (Franka, default parameters, seeds 0-2; pybullet 3.2.7, MuJoCo 4.1, Dra
     13.1 N), the UR10e too, but its current-based estimate has +-5 N of noise and
     transients of 50-85 N for 20 ms while the plug moves (without a latch as well).
     Upside-down plugs jam at 1.4-1.5 mm (USB, on the tongue) and 7.4-8.2 mm (RJ45, the
-    tab's ramp on the entry); latchless plugs come 1.5-1.9 mm back out in the tug. One
+    tab's ramp on the entry); latchless plugs come 1.7-4 mm back out in the
+    tug (seeds 0-5: the tug's set-point 3 mm back, plus the model's gravity error). One
     4 s trial takes 5-15 s on a loaded core.
 """
 from __future__ import annotations
