@@ -8,17 +8,17 @@ _target_: plugins.protocols.citr_paper.CITRPaper
 # whose figure is printed beside ours; only where the task is the same kind of work).
 # The paper's Table I: Franka 12 peg insertions, 2 Ethernet insertions, 2 lid leverings,
 # 3 bolt unscrewings; UR5e 4 Ethernet insertions, 6 pushes, 15 leverings; UR10e 38
-# insertions (three keys and a USB plug), 20 pushes. Box plugs with a latch (Ethernet,
-# USB) are not simulated yet: the key task stands in, with no paper figure beside it.
+# insertions (three keys and a USB plug: here 28 key and 10 USB insertions), 20 pushes.
 groups:
   franka:
     - {name: peg_insertion, robot: franka, task: peg, count: 12, kind: insertion, paper: peg_insertion}
-    - {name: key_insertion, robot: franka, task: key, count: 2, kind: insertion}
+    - {name: ethernet_insertion, robot: franka, task: plug, count: 2, kind: insertion, paper: ethernet_insertion, params: {connector: rj45}}
     - {name: lid_levering, robot: franka, task: lever, count: 2, kind: levering, paper: lid_levering}
     - {name: bolt_unscrewing, robot: franka, task: screw, count: 3, kind: unscrewing, paper: bolt_unscrewing, params: {operation: unscrew}}
   ur:
-    - {name: insertion, robot: ur5e, task: peg, count: 4, kind: insertion, paper: insertion}
-    - {name: insertion, robot: ur10e, task: key, count: 38, kind: insertion, paper: insertion}
+    - {name: insertion, robot: ur5e, task: plug, count: 4, kind: insertion, paper: insertion, params: {connector: rj45}}
+    - {name: insertion, robot: ur10e, task: key, count: 28, kind: insertion, paper: insertion}
+    - {name: insertion, robot: ur10e, task: plug, count: 10, kind: insertion, paper: insertion, params: {connector: usb}}
     - {name: push, robot: ur5e, task: push, count: 6, kind: push, paper: push}
     - {name: push, robot: ur10e, task: push, count: 20, kind: push, paper: push}
     - {name: levering, robot: ur5e, task: lever, count: 15, kind: levering, paper: levering}

@@ -78,15 +78,16 @@ def _cls(name, robot, task, count, kind, paper=None, params=None):
             **({"paper": paper} if paper else {}), **({"params": params} if params else {})}
 
 
-#: the default classes (conf/protocol/citr_paper.yaml says why these): the paper's Table I
-#: counts, the key standing in for the Ethernet plug
+#: the default classes (conf/protocol/citr_paper.yaml): the paper's Table I counts
 DEFAULT_GROUPS = {
     "franka": [_cls("peg_insertion", "franka", "peg", 12, "insertion", "peg_insertion"),
-               _cls("key_insertion", "franka", "key", 2, "insertion"),
+               _cls("ethernet_insertion", "franka", "plug", 2, "insertion", "ethernet_insertion",
+                    {"connector": "rj45"}),
                _cls("lid_levering", "franka", "lever", 2, "levering", "lid_levering"),
                _cls("bolt_unscrewing", "franka", "screw", 3, "unscrewing", "bolt_unscrewing", {"operation": "unscrew"})],
-    "ur": [_cls("insertion", "ur5e", "peg", 4, "insertion", "insertion"),
-           _cls("insertion", "ur10e", "key", 38, "insertion", "insertion"),
+    "ur": [_cls("insertion", "ur5e", "plug", 4, "insertion", "insertion", {"connector": "rj45"}),
+           _cls("insertion", "ur10e", "key", 28, "insertion", "insertion"),
+           _cls("insertion", "ur10e", "plug", 10, "insertion", "insertion", {"connector": "usb"}),
            _cls("push", "ur5e", "push", 6, "push", "push"),
            _cls("push", "ur10e", "push", 20, "push", "push"),
            _cls("levering", "ur5e", "lever", 15, "levering", "levering")],
