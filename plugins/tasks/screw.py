@@ -658,15 +658,7 @@ class ScrewTask(Task):
         if self.thread_length < p * (self.engaged_turns + 1) + self.tooth_thickness + 3e-4:
             raise ConfigError("screw: thread_length must exceed pitch * (engaged_turns + 1) + tooth_thickness + 0.3 mm "
                               "(the unthreaded shank must stay above the thread when seated)")
-        if self.length <= self.thread_length:
-            raise ConfigError("screw: length (head underside to tip) must exceed thread_length")
-        if self.thread_depth <= self.clearance:
-            raise ConfigError("screw: thread_depth must exceed clearance (the tooth must overlap the ridge)")
-        if self.head_diameter < self.diameter + 2e-3:
-            raise ConfigError("screw: head_diameter must exceed diameter by at least 2 mm (it rests on the seat)")
-        if self.wrist_cw - self.wrist_ccw < 3.0:
-            raise ConfigError(f"screw: wrist_cw - wrist_ccw = {self.wrist_cw - self.wrist_ccw:.2f} rad is too small; "
-                              "allowed: at least 3 rad of wrist turn per grasp")
+        self._validate_geometry()
         need = 2 * math.pi * self.engaged_turns + self.tighten_overshoot + self.stop_time * self.search_speed
         if need > self.wrist_cw - self.wrist_ccw:
             raise ConfigError(f"screw: the tightening turn (2 pi engaged_turns + tighten_overshoot + the search's "
@@ -676,12 +668,8 @@ class ScrewTask(Task):
                               "little for a second-turn outcome; raise search_gap or lower load_time")
         check_friction_spread(self)
 
-    def _validate_unscrew(self) -> None:
-        p = self.pitch
-        if self.thread_length < p * (self.bolt_turns + 1) + self.tooth_thickness + 3e-4:
-            raise ConfigError(f"screw: thread_length={self.thread_length!r} must exceed pitch * (bolt_turns + 1) + "
-                              f"tooth_thickness + 0.3 mm = {p * (self.bolt_turns + 1) + self.tooth_thickness + 3e-4:.2e} m "
-                              "(the unthreaded shank must stay above the thread when seated)")
+    def _validate_geometry(self) -> None:
+        """The checks of the screw, hole and wrist that both operations need."""
         if self.length <= self.thread_length:
             raise ConfigError("screw: length (head underside to tip) must exceed thread_length")
         if self.thread_depth <= self.clearance:
@@ -691,6 +679,14 @@ class ScrewTask(Task):
         if self.wrist_cw - self.wrist_ccw < 3.0:
             raise ConfigError(f"screw: wrist_cw - wrist_ccw = {self.wrist_cw - self.wrist_ccw:.2f} rad is too small; "
                               "allowed: at least 3 rad of wrist turn per grasp")
+
+    def _validate_unscrew(self) -> None:
+        p = self.pitch
+        if self.thread_length < p * (self.bolt_turns + 1) + self.tooth_thickness + 3e-4:
+            raise ConfigError(f"screw: thread_length={self.thread_length!r} must exceed pitch * (bolt_turns + 1) + "
+                              f"tooth_thickness + 0.3 mm = {p * (self.bolt_turns + 1) + self.tooth_thickness + 3e-4:.2e} m "
+                              "(the unthreaded shank must stay above the thread when seated)")
+        self._validate_geometry()
         if 2 * math.pi * _TIGHTEN_PLAY / p + self.tighten_overshoot > _TIGHTEN_START:
             raise ConfigError(f"screw: tighten_overshoot={self.tighten_overshoot!r} is too large for the unscrewing's "
                               f"tightening; allowed: at most {_TIGHTEN_START - 2 * math.pi * _TIGHTEN_PLAY / p:.2f} rad")
