@@ -334,7 +334,8 @@ class RotationStudy:
     class) of the per-sample logistic regressions on raw Z and on x = H(Z), each row one
     random rotation of the test data's frame. ``raw``, ``invariant``: (n_rotations,
     n_classes); ``raw_unrotated``, ``invariant_unrotated``: (n_classes,) on the data as
-    given; ``rotations``: (n_rotations, 4) quaternions (x, y, z, w) applied."""
+    given; ``rotations``: (n_rotations, 4) quaternions (x, y, z, w) applied;
+    ``invariant_model``: the fitted pipeline on x (``predict(invariant(Z))``)."""
 
     classes: tuple
     raw: np.ndarray
@@ -342,6 +343,7 @@ class RotationStudy:
     raw_unrotated: np.ndarray
     invariant_unrotated: np.ndarray
     rotations: np.ndarray
+    invariant_model: object = None
 
 
 def _per_class(y_true: np.ndarray, y_pred: np.ndarray, classes) -> np.ndarray:
@@ -399,6 +401,7 @@ def rotation_study(Z_samples: np.ndarray, labels: Sequence, n_rotations: int = 1
         raw_unrotated=_per_class(yt, raw_model.predict(Zt.reshape(len(Zt), -1)), classes),
         invariant_unrotated=_per_class(yt, inv_model.predict(invariant(Zt)), classes),
         rotations=rots.as_quat(),
+        invariant_model=inv_model,
     )
 
 

@@ -377,7 +377,6 @@ class CITRPaper(Protocol):
                                                             f"{self.n_rotations} rotations (Fig. 7)")
                 ctx.tracker.log_figure(fig, f"figures/fig7_{gname}.png")
                 _close(fig)
-            kinds = {n: k for n, k, _ in items}
             paper_of = {e["name"]: e.get("paper") for e in self.groups[gname]}
             for ci, c in enumerate(study.classes):
                 paper = paper_of.get(c)
@@ -391,10 +390,10 @@ class CITRPaper(Protocol):
                                  float(np.std(raw)), float(np.min(raw)), float(np.max(raw)), float(np.mean(inv)),
                                  float(np.std(inv)), paper_acc))
             # 6b. held-out trials: per-sample vote, nearest fingerprint, fingerprint regression
-            held = self._heldout(stacks, fps, names, train, test, study)
+            held = self._heldout(X, fps, names, train, test, study.invariant_model)
             for k, v in held.items():
                 metrics[f"{gname}/heldout_acc/{k}"] = v
-            data[gname] = dict(stacks=stacks, fps=fps, names=names, kinds=[kinds[n] for n in names])
+            data[gname] = dict(stacks=stacks, fps=fps, names=names, kinds=[k for _, k, _ in items])
         metrics["ssim_across_min"] = float(min(across)) if across else float("nan")
         metrics["ssim_across_max"] = float(max(across)) if across else float("nan")
         metrics["ssim_within_min"] = float(min(within)) if within else float("nan")
@@ -442,22 +441,18 @@ class CITRPaper(Protocol):
             ys += [names[i]] * len(take)
         return np.concatenate(Zs), np.asarray(ys)
 
-    def _heldout(self, stacks, fps, names, train, test, study) -> dict[str, float]:
-        """Accuracy over the held-out trials of: the per-sample invariant classifier's
-        majority vote, the nearest fingerprint among the training trials, and a logistic
-        regression on the training trials' fingerprints resampled to ``heldout_width``."""
+    def _heldout(self, X, fps, names, train, test, model) -> dict[str, float]:
+        """Accuracy over the held-out trials (their invariants ``X``) of: the per-sample
+        invariant classifier ``model`` (the rotation study's, fitted on the training
+        trials) per sample and by majority vote, the nearest fingerprint among the
+        training trials, and a logistic regression on the training trials' fingerprints
+        resampled to ``heldout_width``."""
         from sklearn.linear_model import LogisticRegression
-        from sklearn.pipeline import make_pipeline
-        from sklearn.preprocessing import StandardScaler
 
         lab = np.asarray(names)
-        Ztr, ytr = self._samples(stacks, names, train)
-        model = make_pipeline(StandardScaler(), LogisticRegression(max_iter=self.max_iter)).fit(
-            citr_mod.invariant(Ztr), ytr)
         vote, sample_acc, nearest = [], [], []
         for i in test:
-            Z = stacks[i][1]
-            pred = model.predict(citr_mod.invariant(Z))
+            pred = model.predict(X[i])
             sample_acc.append(float(np.mean(pred == lab[i])))
             vote.append(Counter(pred.tolist()).most_common(1)[0][0] == lab[i])
             nn = citr_mod.nearest_fingerprint([fps[j] for j in train], [names[j] for j in train], fps[i],
