@@ -32,10 +32,12 @@ loop (rollout, the timing wrappers' own cost taken off), ``trial`` the whole
 loop time / engine time - 1 (the framework's per-cycle cost over the bare engine; the
 robot's sensor model after the run is not in it, but is in ``trial``).
 
-``--grasp``: the grasped peg's offset from where the commanded grasp puts it (the end
-effector's pose composed with ``attach_to_ee``'s pose), after every step of the Franka's
-peg trial, per engine: position of the body origin (mm) and tilt of its axis (mrad; its
-spin about the axis is no error for a cylinder), median and max over the trial.
+``--grasp``: the held body's offset from where the commanded grasp puts it (the end
+effector's pose composed with ``attach_to_ee``'s pose, or with the relative pose at the
+moment of a grasp given none), after every step while a grasp holds, on the Franka's
+trials named by ``--grasp-trials`` (task:outcome, default peg:success), per engine:
+position of the body origin (mm) and tilt of its axis (mrad; its spin about the axis is
+no error for a cylinder), median and max over the trial.
 
 ``--experiment``: the default experiment's cold wall time (``python -m framework`` with
 an empty trial cache) per engine, in a subprocess (``--experiment-only``: nothing else;
@@ -168,42 +170,57 @@ def _instrumented(robot_name: str, backend_name: str, seed: int, cost: float) ->
     return out
 
 
-def _grasp_offset(backend_name: str, seed: int) -> tuple[float, float, float, float]:
-    """(median mm, max mm, median mrad, max mrad) of the grasped peg's offset and axis tilt
-    from its commanded pose over the Franka's peg trial (outcome success) on ``backend_name``."""
+def _grasp_offset(backend_name: str, seed: int, task_name: str = "peg",
+                  outcome: str = "success") -> tuple[float, float, float, float]:
+    """(median mm, max mm, median mrad, max mrad) of the held body's offset and axis tilt
+    from the pose its grasp commands (``attach_to_ee``'s pose, or where the body was when
+    grasped if none is given) over the Franka's trial of ``task_name`` / ``outcome`` on
+    ``backend_name``, after every step while a grasp holds (a release ends it, a new grasp
+    starts again)."""
     import numpy as np
-    from framework.geometry import quat_mul, quat_to_matrix
-    task, robot = get_plugin("task", "peg")(), get_plugin("robot", "franka")()
+    from framework.geometry import quat_mul, quat_to_matrix, quat_conj
+    task, robot = get_plugin("task", task_name)(), get_plugin("robot", "franka")()
     backend = get_plugin("backend", backend_name)()
     real_create = type(backend).create
-    dp, da, grasp = [], [], []
+    dp, da, held = [], [], {}
 
     def create(self, robot, seed=0):
         sim = real_create(self, robot, seed=seed)
-        attach, step = sim.attach_to_ee, sim.step
+        attach, release, step = sim.attach_to_ee, sim.release, sim.step
 
         def attach_to_ee(body, pose_E_body=None, frame=None):
-            grasp.append((body, np.asarray(pose_E_body, float)))
-            return attach(body, pose_E_body, frame)
+            grip = attach(body, pose_E_body, frame)
+            if pose_E_body is None:  # the relative pose the grasp keeps: where the body is now
+                E, B = sim.pose(frame), sim.body_pose(body)
+                R_E = quat_to_matrix(E[3:])
+                pose_E_body = np.concatenate((R_E.T @ (B[:3] - E[:3]), quat_mul(quat_conj(E[3:]), B[3:])))
+            held.update(body=body, frame=frame, X=np.asarray(pose_E_body, float))
+            return grip
+
+        def release_(grip):
+            held.clear()
+            return release(grip)
 
         def timed_step(tau):
             step(tau)
-            if grasp:
-                body, X = grasp[0]
-                E, B = sim.pose(None), sim.body_pose(body)
+            if held:
+                body, X = held["body"], held["X"]
+                E, B = sim.pose(held["frame"]), sim.body_pose(body)
                 want = E[:3] + quat_to_matrix(E[3:]) @ X[:3]
-                # the tilt of the peg's axis (z of the body; its spin about it is no error)
+                # the tilt of the body's z axis (its spin about it is no error for a cylinder)
                 z_want = quat_to_matrix(quat_mul(E[3:], X[3:]))[:, 2]
                 dp.append(np.linalg.norm(B[:3] - want))
                 da.append(np.arccos(min(1.0, float(quat_to_matrix(B[3:])[:, 2] @ z_want))))
-        sim.attach_to_ee, sim.step = attach_to_ee, timed_step
+        sim.attach_to_ee, sim.release, sim.step = attach_to_ee, release_, timed_step
         return sim
 
     type(backend).create = create
     try:
-        task.run(robot, backend, "success", seed)
+        task.run(robot, backend, outcome, seed)
     finally:
         type(backend).create = real_create
+    if not dp:
+        raise UnsupportedError(f"task {task_name!r}, outcome {outcome!r}: nothing is grasped")
     return (float(np.median(dp)) * 1e3, float(np.max(dp)) * 1e3, float(np.median(da)) * 1e3,
             float(np.max(da)) * 1e3)
 
@@ -235,7 +252,9 @@ def main(argv=None) -> None:
     ap.add_argument("--backends", default="pybullet,drake,mujoco")
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--grasp", action="store_true", help="only the grasped peg's offset from its commanded pose")
+    ap.add_argument("--grasp", action="store_true", help="only the held body's offset from its commanded pose")
+    ap.add_argument("--grasp-trials", default="peg:success",
+                    help="comma list of task:outcome for --grasp (Franka; default peg:success)")
     ap.add_argument("--experiment", action="store_true", help="also the default experiment's cold wall time")
     ap.add_argument("--experiment-repo", default=os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                     help="the code the experiment runs (default: this checkout)")
@@ -252,8 +271,16 @@ def main(argv=None) -> None:
         return
     if args.grasp:
         for b in backends:
-            print("grasped peg offset, franka peg success, backend={}: position median {:.3f} mm, max {:.3f} mm; "
-                  "axis tilt median {:.3f} mrad, max {:.3f} mrad".format(b, *_grasp_offset(b, args.seed)))
+            for trial in args.grasp_trials.split(","):
+                task_name, _, outcome = trial.partition(":")
+                try:
+                    fig = _grasp_offset(b, args.seed, task_name, outcome or "success")
+                except UnsupportedError as e:
+                    print(f"held body offset, franka {trial}, backend={b}: n/a ({str(e).splitlines()[0]})")
+                    continue
+                print("held body offset, franka {} {}, backend={}: position median {:.3f} mm, max {:.3f} mm; "
+                      "axis tilt median {:.3f} mrad, max {:.3f} mrad".format(
+                          task_name, outcome or "success", b, *fig))
         return
     cost = _wrapper_cost()
     configs = [(r, b) for r in robots for b in backends]

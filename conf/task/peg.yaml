@@ -25,3 +25,4 @@ obstruction_thickness: 0.003  # m, thickness of the soft piece
 obstruction_stiffness: 10000.0  # N/m, contact stiffness of the soft piece
 obstruction_damping: 50.0  # N s/m, contact damping of the soft piece
 blocker_recess: 0.0003  # m, depth of the blocking peg's top below the surface (x0.5..1.5)
+solver_iterations: 100  # 1, least solver iterations a step from the grasp on (pybullet: the held peg within 0.05 mm of its grasp pose)

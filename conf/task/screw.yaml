@@ -41,7 +41,7 @@ detect_force: 1.0  # N, commanded axial force (above its free-motion value) that
 detect_drop: 0.5  # 1, sinking of the TCP (in pitches) that the robot takes for the thread start's drop
 hold_time: 0.4  # s, duration of the final hold
 timing_jitter: 0.05  # 1, relative uniform jitter of insert time, hold time and push force
-solver_iterations: 80  # 1, pybullet constraint-solver iterations this scene needs (at least; 40 gives false drops, 20 lets the tooth slip off)
+solver_iterations: 300  # 1, pybullet constraint-solver iterations this scene needs (at least; 80 lets the held screw stray 0.11 mm, 40 gives false drops, 20 lets the tooth slip off)
 operation: screw_in  # screw_in (the TPEM paper's search and tightening) or unscrew (a tightened bolt turned out and lifted)
 bolt_turns: 1.5  # rev, unscrew: thread engaged beyond the thread start when seated (the hole's thread start lies pitch * (1 + bolt_turns) above the tip)
 breakaway_speed: 0.5  # rad/s, unscrew: the slow counter-clockwise turn that breaks the screw loose

@@ -47,7 +47,11 @@ Signals (1 kHz, t from the start of ``press``; B = robot base = world, S = skill
 
 Physics model (pybullet)
     The grasp is a rigid fixed constraint between the TCP and the peg (fingers closed on
-    it, finger-peg collisions off). The hole is a static compound of primitive boxes:
+    it, finger-peg collisions off); from the grasp on the solver runs at least
+    ``solver_iterations`` (100) iterations a step: with pybullet's 50 after a grasp the
+    held peg strayed up to 0.061 mm from the grasp pose (outcome blocked, seed 1; 0.036 mm
+    with 100, at about 20 % more CPU; benchmarks/bench_speed.py --grasp), a good part of
+    the 0.1 mm clearance. The hole is a static compound of primitive boxes:
     ``n_facets`` boxes whose inner faces form a regular polygon with inscribed radius =
     hole radius (a circular peg touches only the faces, so the clearance is exact), a
     45 degree chamfer ring of tilted boxes (``chamfer`` wide) and a surface ring, plus a
@@ -75,7 +79,7 @@ import numpy as np
 from framework.control import CartesianImpedance, PlannedSkill, Target, reach, rollout, skill_meta, trial_signals
 from framework.geometry import Q_DOWN, min_jerk, quat_mul, quat_to_matrix
 from framework.interfaces import Backend, Robot, Task
-from framework.params import in_range, non_negative, positive
+from framework.params import in_range, integer_at_least, non_negative, positive
 from framework.trial import Trial
 from plugins.tasks.motion import SKILL_RULES, check_friction_spread, optional_point, sample_friction, sample_offset
 
@@ -143,8 +147,9 @@ class PegTask(Task):
     plugin_name: ClassVar[str] = "peg"
     outcomes: ClassVar[tuple[str, ...]] = ("success", "no_peg", "obstructed", "blocked", "lubricated")
     #: trial cache key. 1: the compiled controller and pybullet's F/T and tactile reads
-    #: (rounding), Drake's F/T reading of the step just taken; 2: pybullet's grasp solver settings
-    version: ClassVar[int] = 2
+    #: (rounding), Drake's F/T reading of the step just taken; 2: pybullet's grasp solver settings;
+    #: 3: ``solver_iterations`` 100 from the grasp on (pybullet's grasp gave 50)
+    version: ClassVar[int] = 3
     robots: ClassVar[tuple[str, ...]] = ()  # any robot with what `needs` lists
     needs: ClassVar[tuple[str, ...]] = ("gripper",)
     backends: ClassVar[tuple[str, ...]] = ("pybullet", "drake", "mujoco")
@@ -175,6 +180,7 @@ class PegTask(Task):
         "obstruction_stiffness": positive,
         "obstruction_damping": non_negative,
         "blocker_recess": non_negative,
+        "solver_iterations": integer_at_least(1),
     }
 
     def __init__(self, peg_diameter: float = 0.008, peg_length: float = 0.05, peg_stickout: float = 0.04,
@@ -184,7 +190,8 @@ class PegTask(Task):
                  push_force: float = 15.0, sweep: float = 0.004, start_gap: float = 0.002, settle_time: float = 0.3,
                  press_time: float = 0.5, sweep_time: float = 2.0, hold_time: float = 0.3, timing_jitter: float = 0.05,
                  obstruction_depth: float = 0.002, obstruction_thickness: float = 0.003,
-                 obstruction_stiffness: float = 1e4, obstruction_damping: float = 50.0, blocker_recess: float = 3e-4):
+                 obstruction_stiffness: float = 1e4, obstruction_damping: float = 50.0, blocker_recess: float = 3e-4,
+                 solver_iterations: int = 100):
         self._store_params(locals())
 
     def _validate_extra(self) -> None:
@@ -288,6 +295,8 @@ class PegTask(Task):
             peg = sim.add_cylinder(rp, self.peg_length, friction=1.0, mass=mass, rgba=(0.8, 0.8, 0.85, 1))
             # peg axis along z_E, tip peg_stickout below the TCP
             sim.attach_to_ee(peg, (0.0, 0.0, self.peg_stickout - self.peg_length / 2, 0.0, 0.0, 0.0, 1.0))
+            if sim.supports("raise_solver_iterations"):
+                sim.raise_solver_iterations(self.solver_iterations)
             probe = plate
         if outcome == "obstructed":
             h = self.obstruction_thickness

@@ -118,10 +118,13 @@ Physics model (pybullet)
     such as an elastic washer) whose reaction, wedged through the thread, makes the
     torque rise with the angle. The grasp is a rigid constraint (finger-screw collisions
     off) ``grasp_offset`` below the TCP, removed and re-created by the regrasps; the
-    finger opening itself is not simulated. The scene needs ``solver_iterations`` (80)
+    finger opening itself is not simulated. The scene needs ``solver_iterations`` (300)
     of pybullet's solver: with 20 the light screw between the grasp constraint and the
     bore contacts yields 0.2-0.3 mm sideways under a few N and the tooth slips off the
-    0.35 mm flank, with 40 the detection sees false drops (both measured). Friction:
+    0.35 mm flank, with 40 the detection sees false drops, with 80 the held screw strays
+    up to 0.11 mm from its grasp pose (success_first_turn, seed 1), with 300 at most
+    0.045 mm on the three outcomes with a screw, at about 25 % more CPU (all measured;
+    benchmarks/bench_speed.py --grasp). Friction:
     the screw carries 1.0, the hole and the seat the sampled coefficient (pybullet
     multiplies them). The countersink: in the insert the hand runs
     up to 0.23 mm off the hole axis (the impedance's lag, the same on every engine),
@@ -565,7 +568,8 @@ class ScrewTask(Task):
     #: feed-forward drove the hand up once the push had gone and lifted the screw about
     #: 0.6 mm off the thread before the grasp opened; pybullet trials: engagement within
     #: 0.02 s, final tip depth within 0.04 mm of version 3)
-    version: ClassVar[int] = 4
+    #: 5: ``solver_iterations`` 300 (was 80: the held screw strayed up to 0.11 mm)
+    version: ClassVar[int] = 5
     #: the outcomes of ``operation: screw_in``; an instance with ``operation: unscrew`` has
     #: ``UNSCREW_OUTCOMES`` as its ``outcomes``
     outcomes: ClassVar[tuple[str, ...]] = ("success_first_turn", "success_second_turn", "no_thread", "no_screw")
@@ -640,7 +644,7 @@ class ScrewTask(Task):
                  wrist_ccw: float = -3.5, regrasp_time: float = 2.0, unload_time: float = 0.15, stop_time: float = 0.3,
                  max_search_turns: float = 1.5, tighten_overshoot: float = 0.7, detect_force: float = 1.0,
                  detect_drop: float = 0.5, hold_time: float = 0.4, timing_jitter: float = 0.05,
-                 solver_iterations: int = 80, operation: str = "screw_in", bolt_turns: float = 1.5,
+                 solver_iterations: int = 300, operation: str = "screw_in", bolt_turns: float = 1.5,
                  breakaway_speed: float = 0.5, unscrew_speed: float = 2.5, pull_force: float = 3.0,
                  loose_angle: float = 0.1, lift_height: float = 0.015, lift_time: float = 0.8):
         self._store_params(locals())
