@@ -14,6 +14,15 @@ import numpy as np
 #: tool pointing down: x along x_B, z along -z_B (a rotation of pi about x)
 Q_DOWN = np.array([1.0, 0.0, 0.0, 0.0])
 
+#: the robot base's orientation R_WB in the world W for each mounting (columns: B's axes
+#: in W; gravity is -z of W): upright on a table; on a wall (z_B horizontal, out of the
+#: wall, x_B pointing down); hanging from a ceiling (z_B down, x_B as on the table)
+MOUNTINGS = {
+    "table": np.eye(3),
+    "wall": np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]),
+    "ceiling": np.diag([1.0, -1.0, -1.0]),
+}
+
 
 def quat_mul(a, b) -> np.ndarray:
     """Hamilton product a b of two quaternions (x, y, z, w)."""

@@ -72,6 +72,27 @@ class Robot(Plugin, ABC):
     finger_joints: ClassVar[tuple[str, ...]] = ()
     ft_joint: ClassVar[str | None] = None
     ee_frame: ClassVar[str] = "ee"
+    #: where the robot stands (a parameter of the robots that list ``mounted``)
+    mounting: str = "table"
+    #: mounting -> (point in B (m) where W's work point lies, home of that mounting (rad))
+    mounted: ClassVar[dict[str, tuple[tuple[float, ...], tuple[float, ...]]]] = {}
+
+    def _mount(self) -> None:
+        """In ``__init__`` of a robot with ``mounted``: the home of its mounting."""
+        if self.mounting in self.mounted:
+            self.home = tuple(self.mounted[self.mounting][1])
+
+    def base_pose(self) -> np.ndarray:
+        """The pose (7,) of B in the world W: position (m) and quaternion (x, y, z, w)."""
+        from framework.geometry import MOUNTINGS, matrix_to_quat
+        if self.mounting == "table":
+            return np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+        if self.mounting not in self.mounted:
+            raise UnsupportedError(f"robot {self.plugin_name!r} cannot be mounted on a {self.mounting!r} "
+                                   f"(it can: table{''.join(', ' + m for m in self.mounted)})")
+        R_WB = MOUNTINGS[self.mounting]
+        p_WB = np.asarray(self.work_point, float) - R_WB @ np.asarray(self.mounted[self.mounting][0], float)
+        return np.concatenate((p_WB, matrix_to_quat(R_WB)))
 
     def urdf_path(self) -> str:
         raise NotImplementedError(f"{type(self).__name__} gives no URDF")

@@ -8,3 +8,4 @@ cart_damping_ratio: 1.0  # 1, damping ratio per Cartesian axis (1 = critically d
 nullspace_stiffness: 5.0  # N m/rad, joint stiffness towards the start posture in the task null space
 calibration_time: 0.2  # s, unloaded standstill averaged for the external-torque baseline
 estimate_cutoff: 50.0  # Hz, cut-off of the first-order low-pass on the external-torque estimate
+mounting: table  # where the base stands: table (upright), wall (base z horizontal, x down) or ceiling (hanging); tasks stay in the world, the signals in the base frame

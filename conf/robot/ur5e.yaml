@@ -9,3 +9,4 @@ cart_stiffness_rot: 100.0  # N m/rad, Cartesian impedance rotational stiffness
 cart_damping_ratio: 1.0  # 1, damping ratio per Cartesian axis (1 = critically damped)
 nullspace_stiffness: 5.0  # N m/rad, joint stiffness towards the start posture in the task null space
 calibration_time: 0.2  # s, unloaded standstill averaged for the sensor baseline
+mounting: table  # where the base stands: table (upright), wall (base z horizontal, x down) or ceiling (hanging); tasks stay in the world, the signals in the base frame

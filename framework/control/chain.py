@@ -3,9 +3,10 @@ kinematics, the geometric Jacobian, bias torques, inverse dynamics (recursive
 Newton-Euler) and the joint-space inertia, for the controller's and the estimators'
 *model* of the robot on every engine.
 
-What is modelled: the URDF's kinematic tree with the fixed base (the root link) at the
-origin of B with identity orientation, gravity (0, 0, -9.81) m/s^2 in B (as every
-engine here sets it). The arm joints (revolute, continuous or prismatic; their order is
+What is modelled: the URDF's kinematic tree with the fixed base (the root link) at
+``base`` in the world W (the robot's mounting, ``Robot.base_pose``; default the origin
+with identity orientation, W = B), gravity (0, 0, -9.81) m/s^2 in W (as every engine
+here sets it); poses and Jacobians are in W. The arm joints (revolute, continuous or prismatic; their order is
 the order of q) move; every other joint is held: the ones named in ``frozen`` at the
 value given (the fingers at their commanded opening, m or rad), the other movable ones
 at 0 (as the engines hold joints they do not command in the robot-only queries), fixed
@@ -39,7 +40,7 @@ import numpy as np
 from numba import njit
 
 from framework.errors import ConfigError
-from framework.geometry import rpy_matrix
+from framework.geometry import quat_to_matrix, rpy_matrix
 from framework.interfaces import Dynamics
 
 #: gravity in B, m/s^2 (the engines' setting)
@@ -416,12 +417,15 @@ class ChainModel(Dynamics):
     urdf_path: the robot's URDF (its true parameters). arm_joints: the joints of q, in
     order. frames: frame name -> link name (``robot.frames``); ee_frame: the default
     frame. mass_scale: link name -> factor on its mass and inertia (missing: 1).
-    frozen: joint name -> value (rad or m) the joint is held at (``set_frozen`` moves it)."""
+    frozen: joint name -> value (rad or m) the joint is held at (``set_frozen`` moves it).
+    base: the pose (7,) of the root link in the world W (None: W = B)."""
 
     def __init__(self, urdf_path: str, arm_joints: Sequence[str], *, frames: Mapping[str, str] | None = None,
                  ee_frame: str | None = None, mass_scale: Mapping[str, float] | None = None,
-                 frozen: Mapping[str, float] | None = None):
+                 frozen: Mapping[str, float] | None = None, base: Sequence[float] | None = None):
         self._u = u = _Urdf(urdf_path)
+        self._base = None if base is None else (quat_to_matrix(np.asarray(base[3:], float)),
+                                                np.asarray(base[:3], float))
         for name in arm_joints:
             child = u.by_name.get(name)
             if child is None or u.joints[child][1] not in ("revolute", "continuous", "prismatic"):
@@ -464,7 +468,12 @@ class ChainModel(Dynamics):
             R_pl, p_pl = R0 @ Rm, p0 + R0 @ pm
             R, p = R_pl @ R, p_pl + R_pl @ p
             link = parent
-        return (self._arm[link] if link in self._arm else -1), R, p
+        if link in self._arm:
+            return self._arm[link], R, p
+        if self._base is not None:  # the root link's pose in W
+            R_WB, p_WB = self._base
+            R, p = R_WB @ R, p_WB + R_WB @ p
+        return -1, R, p
 
     def _build(self) -> None:
         u, n = self._u, self.dof

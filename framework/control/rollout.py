@@ -26,6 +26,7 @@ stamps and the common meta keys.
 """
 from __future__ import annotations
 
+import dataclasses
 from typing import Sequence
 
 import numpy as np
@@ -34,7 +35,7 @@ from framework.control.impedance import CartesianImpedance, ControlState, Target
 from framework.control.kernel import act, measure, measure_at, record_row, row_width, state_size, state_views
 from framework.errors import UnsupportedError
 from framework.interfaces import Recording
-from framework.geometry import quat_to_matrix
+from framework.geometry import quat_conj, quat_mul, quat_to_matrix
 
 
 class Skill:
@@ -213,7 +214,12 @@ def trial_signals(rec: Recording, robot, model, rng: np.random.Generator,
     """(time stamps s from t = 0, signals) of a Recording: the robot's sensor signals
     (``robot.signals``; a robot that streams below its control rate gives its own time
     stamps), plus ``wrench_S``, ``wrench_B`` in the axes of the skill frame S (pose (7,) in
-    B) where one is given."""
+    the world W) where one is given. A mounted robot's recording (poses, Jacobians and
+    F/T wrenches in W) is brought into its base frame B first (``recording_in_base``):
+    the signals are in B, as the robot reports them."""
+    if robot.mounting != "table":  # the run in the world W, the sensors in the robot's base B
+        rec = recording_in_base(rec, robot.base_pose())
+        skill_frame = None if skill_frame is None else pose_in_base(skill_frame, robot.base_pose())
     signals = robot.signals(rec, model, rng)
     t = signals.pop("__t__", None)  # a robot that streams below its control rate
     if skill_frame is not None:
@@ -228,13 +234,53 @@ def trial_signals(rec: Recording, robot, model, rng: np.random.Generator,
 def skill_meta(task, robot, backend_name: str, outcome: str, seed: int, phases, model=None,
                skill_frame: Sequence[float] | None = None) -> dict:
     """The meta keys every simulated trial has: robot, task, backend, requested outcome,
-    seed, control rate (Hz), the skill frame (pose (7,) in B, where the task has one), the
+    seed, control rate (Hz), the skill frame (pose (7,) given in W, stored in B, where the
+    task has one; meta ``mounting`` for a robot not on a table), the
     phases ([name, start s]) and the model's mass scale (``model.mass_scale``)."""
     meta = {"robot": robot.plugin_name, "task": task.plugin_name, "backend": backend_name,
             "outcome": outcome, "seed": int(seed), "rate": float(robot.control_rate)}
     if skill_frame is not None:
+        if robot.mounting != "table":
+            skill_frame = pose_in_base(skill_frame, robot.base_pose())
         meta["skill_frame"] = [float(x) for x in skill_frame]
+    if robot.mounting != "table":
+        meta["mounting"] = robot.mounting
     meta["phases"] = [[str(name), float(t0)] for name, t0 in phases]
     if model is not None:
         meta["model_mass_scale"] = [float(x) for x in model.mass_scale]
     return meta
+
+
+def pose_in_base(pose_W, base_W) -> np.ndarray:
+    """A pose (7,) given in the world W as seen from the robot's base B at ``base_W``
+    (the pose of B in W, ``Robot.base_pose``)."""
+    R_WB = quat_to_matrix(base_W[3:])
+    p = R_WB.T @ (np.asarray(pose_W[:3], float) - base_W[:3])
+    return np.concatenate((p, quat_mul(quat_conj(base_W[3:]), pose_W[3:])))
+
+
+def recording_in_base(rec: Recording, base_W) -> Recording:
+    """A copy of ``rec`` with its W quantities in the base frame B at ``base_W``: the
+    poses, the Jacobians' linear and angular rows, the F/T wrenches (force and moment
+    rotated; the moment is about the sensor, which moves with them). The joint-space
+    arrays are frame-free; the tactile contacts (``extra``) are not converted, so a
+    robot with tactile pads cannot be mounted (none of them lists ``mounted``)."""
+    R_BW = quat_to_matrix(base_W[3:]).T
+    q_BW = quat_conj(base_W[3:])
+    pose = rec.pose.copy()
+    pose[:, :3] = (rec.pose[:, :3] - base_W[:3]) @ R_BW.T
+    pose[:, 3:] = quat_mul_rows(q_BW, rec.pose[:, 3:])
+    J = rec.jacobian.copy()
+    J[:, :3] = np.einsum("ij,kjn->kin", R_BW, rec.jacobian[:, :3])
+    J[:, 3:] = np.einsum("ij,kjn->kin", R_BW, rec.jacobian[:, 3:])
+    ft = None if rec.ft is None else np.concatenate((rec.ft[:, :3] @ R_BW.T, rec.ft[:, 3:] @ R_BW.T), axis=1)
+    return dataclasses.replace(rec, pose=pose, jacobian=J, ft=ft)
+
+
+def quat_mul_rows(a, B) -> np.ndarray:
+    """a * b for each row b of ``B`` (N, 4), quaternions (x, y, z, w)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = B[:, 0], B[:, 1], B[:, 2], B[:, 3]
+    out = np.stack((aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+                    aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz), axis=1)
+    return np.where(out[:, 3:4] < 0, -out, out)  # w >= 0, as the chain model gives poses

@@ -86,7 +86,8 @@ class DynamicsModel(DelegatedDynamics):
         fingers = tuple(robot.finger_joints)
         self._dyn = self.chain = ChainModel(robot.urdf_path(), robot.arm_joints, frames=robot.frames,
                                             ee_frame=robot.ee_frame, mass_scale=dict(zip(names, mass_scale)),
-                                            frozen=dict(zip(fingers, np.asarray(engine.finger_q, float))))
+                                            frozen=dict(zip(fingers, np.asarray(engine.finger_q, float))),
+                                            base=None if robot.mounting == "table" else robot.base_pose())
         engine.on_fingers = lambda value: self.chain.set_frozen(dict(zip(fingers, np.asarray(value, float))))
 
     def fk(self, q, frame=None):

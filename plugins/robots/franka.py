@@ -12,7 +12,7 @@ import math
 from typing import ClassVar
 
 from framework.interfaces import Robot
-from framework.params import non_negative, positive
+from framework.params import non_negative, one_of, positive
 from plugins.robots.impedance import IMPEDANCE_RULES
 from plugins.robots.estimation import external_torque, wrench_from_joint_torque
 
@@ -77,14 +77,23 @@ class Franka(Robot):
     finger_max: ClassVar[float] = 0.04
     grasp_force: ClassVar[float] = 70.0
 
+    #: mounted on a wall or a ceiling: (where W's work point lies in B (m), home (rad): the
+    #: TCP there with the tool along gravity; joint-limit-respecting IK solutions from the
+    #: table home, chosen with reach 6 cm around them in every direction)
+    mounted: ClassVar[dict] = {
+        "wall": ((0.4, 0.0, 0.8), (0.0, -0.87, 0.0, -2.363, 0.0, 3.063, 0.785)),
+        "ceiling": ((0.6, 0.0, 0.4), (0.758, 1.019, -0.758, -1.869, -2.071, 0.73, 1.426)),
+    }
+
     param_rules = {"torque_noise_std": non_negative, "torque_bias_std": non_negative, **IMPEDANCE_RULES,
-                   "estimate_cutoff": positive}
+                   "estimate_cutoff": positive, "mounting": one_of("table", "wall", "ceiling")}
 
     def __init__(self, torque_noise_std: float = 0.03, torque_bias_std: float = 0.2, model_error: float = 0.05,
                  cart_stiffness_trans: float = 2000.0, cart_stiffness_rot: float = 150.0,
                  cart_damping_ratio: float = 1.0, nullspace_stiffness: float = 5.0, calibration_time: float = 0.2,
-                 estimate_cutoff: float = 50.0):
+                 estimate_cutoff: float = 50.0, mounting: str = "table"):
         self._store_params(locals())
+        self._mount()
 
     #: a point in B the TCP reaches pointing down, in front of the robot (m)
     work_point: ClassVar[tuple[float, float, float]] = (0.45, 0.0, 0.2)

@@ -20,7 +20,7 @@ from typing import ClassVar
 import numpy as np
 
 from framework.interfaces import Recording, Robot
-from framework.params import in_range, non_negative, positive
+from framework.params import in_range, non_negative, one_of, positive
 from plugins.robots.impedance import FT_SENSOR_RULES, IMPEDANCE_RULES
 from plugins.robots.estimation import external_torque, wrench_from_joint_torque, wrist_ft_signals
 from plugins.robots.urdf_writer import GRIPPER, UR_JOINTS, model_path
@@ -97,13 +97,22 @@ class UR5e(_UR):
     #: m in B: where tasks put the scene (TCP above it, pointing down)
     work_point: ClassVar[tuple[float, float, float]] = (0.45, 0.0, 0.2)
 
-    param_rules = {**FT_SENSOR_RULES, **IMPEDANCE_RULES}
+    #: mounted on a wall or a ceiling: (where W's work point lies in B (m), home (rad): the
+    #: TCP there with the tool along gravity; IK solutions from the table home with reach
+    #: 6 cm around them in every direction)
+    mounted: ClassVar[dict] = {
+        "wall": ((0.5, 0.0, 0.35), (2.58, -1.544, 2.578, -4.176, -1.009, -1.571)),
+        "ceiling": ((0.35, 0.0, 0.35), (2.751, -0.879, 2.57, -3.262, -4.712, -1.18)),
+    }
+
+    param_rules = {**FT_SENSOR_RULES, **IMPEDANCE_RULES, "mounting": one_of("table", "wall", "ceiling")}
 
     def __init__(self, force_noise_std: float = 1.75, torque_noise_std: float = 0.1, force_bias_std: float = 2.0,
                  torque_bias_std: float = 0.15, model_error: float = 0.05, cart_stiffness_trans: float = 3000.0,
                  cart_stiffness_rot: float = 100.0, cart_damping_ratio: float = 1.0, nullspace_stiffness: float = 5.0,
-                 calibration_time: float = 0.2):
+                 calibration_time: float = 0.2, mounting: str = "table"):
         self._store_params(locals())
+        self._mount()
 
     def signals(self, rec: Recording, model, rng: np.random.Generator) -> dict[str, np.ndarray]:
         return wrist_ft_signals(self, rec, rng)
@@ -158,14 +167,21 @@ class UR10e(_UR):
     home: ClassVar[tuple[float, ...]] = (2.847, -1.647, 2.149, -2.073, -1.571, -1.865)
     work_point: ClassVar[tuple[float, float, float]] = (0.6, 0.0, 0.2)
 
+    #: mounted on a wall or a ceiling (as the UR5e's)
+    mounted: ClassVar[dict] = {
+        "wall": ((0.6, 0.0, 0.3), (2.592, -1.188, 2.662, -4.615, -1.021, -1.571)),
+        "ceiling": ((0.55, 0.0, 0.3), (2.819, -0.762, 2.405, -3.214, -4.712, -1.249)),
+    }
+
     param_rules = {"current_noise_std": non_negative, "torque_constant_error": in_range(0.0, 0.3), **IMPEDANCE_RULES,
-                   "estimate_cutoff": positive}
+                   "estimate_cutoff": positive, "mounting": one_of("table", "wall", "ceiling")}
 
     def __init__(self, current_noise_std: float = 0.5, torque_constant_error: float = 0.02, model_error: float = 0.05,
                  cart_stiffness_trans: float = 3000.0, cart_stiffness_rot: float = 150.0,
                  cart_damping_ratio: float = 1.0, nullspace_stiffness: float = 10.0, calibration_time: float = 0.2,
-                 estimate_cutoff: float = 20.0):
+                 estimate_cutoff: float = 20.0, mounting: str = "table"):
         self._store_params(locals())
+        self._mount()
 
     def signals(self, rec: Recording, model, rng: np.random.Generator) -> dict[str, np.ndarray]:
         kt = np.asarray(self.torque_constants, float)

@@ -19,6 +19,7 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
+from framework.geometry import quat_to_matrix
 from framework.interfaces import Robot
 
 #: mass given to links that the URDF declares massless but with a rotational inertia, kg:
@@ -78,7 +79,8 @@ def robot_urdf(robot: Robot, weld_fingers_at: float | None = None) -> tuple[str,
 
 
 def add_robot(plant: MultibodyPlant, robot: Robot, urdf: str):
-    """Parse the robot into ``plant``, weld its root link to the world at the origin and
+    """Parse the robot into ``plant``, weld its root link to the world at its mounting
+    (``robot.base_pose()``; the origin on a table) and
     switch joint damping off (the controller owns damping). Returns the model instance."""
     parser = Parser(plant)
     folder = os.path.dirname(os.path.abspath(robot.urdf_path()))
@@ -92,7 +94,10 @@ def add_robot(plant: MultibodyPlant, robot: Robot, urdf: str):
     instance = parser.AddModelsFromString(urdf, "urdf")[0]
     children = {plant.get_joint(j).child_body().index() for j in plant.GetJointIndices(instance)}
     roots = [b for b in plant.GetBodyIndices(instance) if b not in children]
-    plant.WeldFrames(plant.world_frame(), plant.get_body(roots[0]).body_frame(), RigidTransform())
+    base = robot.base_pose()
+    X_WB = RigidTransform() if robot.mounting == "table" else RigidTransform(
+        RotationMatrix(quat_to_matrix(base[3:])), base[:3])
+    plant.WeldFrames(plant.world_frame(), plant.get_body(roots[0]).body_frame(), X_WB)
     for j in plant.GetJointIndices(instance):
         joint = plant.get_joint(j)
         if joint.num_velocities() > 0:

@@ -30,6 +30,7 @@ import numpy as np
 
 from framework import registry
 from framework.errors import ConfigError
+from framework.geometry import quat_mul, quat_to_matrix
 from framework.interfaces import Dynamics, Robot
 from plugins.backends.common import HeldFingers, as_slice, mass_factor
 
@@ -134,12 +135,20 @@ def _read(path: str) -> str:
 def robot_spec(robot: Robot) -> mujoco.MjSpec:
     """A fresh MjSpec of the robot: from its committed MJCF file (``mjcf_path``; mesh files
     are found in the URDF's folder), or, for a robot that has none, converted from its URDF
-    at load time (``converted_spec``). Both give the same compiled model, bit for bit."""
+    at load time (``converted_spec``). Both give the same compiled model, bit for bit. The
+    root body stands at the robot's mounting (``robot.base_pose()``)."""
     path = mjcf_path(robot)
     if path is None:
-        return converted_spec(robot)
-    spec = mujoco.MjSpec.from_string(_read(path))
-    spec.meshdir = os.path.dirname(os.path.abspath(robot.urdf_path()))
+        spec = converted_spec(robot)
+    else:
+        spec = mujoco.MjSpec.from_string(_read(path))
+        spec.meshdir = os.path.dirname(os.path.abspath(robot.urdf_path()))
+    if robot.mounting != "table":  # the root body at the robot's mounting in the world
+        root = spec.worldbody.first_body()
+        base = robot.base_pose()
+        R_WB = quat_to_matrix(base[3:])
+        root.pos = (base[:3] + R_WB @ np.asarray(root.pos, float)).tolist()
+        root.quat = to_wxyz(quat_mul(base[3:], to_xyzw(np.asarray(root.quat, float))))
     return spec
 
 

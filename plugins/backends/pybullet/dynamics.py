@@ -13,14 +13,15 @@ from plugins.backends.pybullet.client import p
 
 
 def _load_robot(client, robot, collisions: bool = True) -> tuple[int, dict[str, int], dict[str, int]]:
-    """The robot's URDF in ``client``, with the inertia of the file. Visual meshes are
+    """The robot's URDF in ``client`` at its mounting (``robot.base_pose()``), with the inertia of the file. Visual meshes are
     never loaded (nothing renders; they took 60-250 ms of a 3-10 s trial), nor collision
     shapes where ``collisions`` is false (the controller's model client)."""
     path = robot.urdf_path()
     flags = p.URDF_USE_INERTIA_FROM_FILE | p.URDF_IGNORE_VISUAL_SHAPES
     if not collisions:
         flags |= p.URDF_IGNORE_COLLISION_SHAPES
-    body = client.loadURDF(path, [0, 0, 0], [0, 0, 0, 1], useFixedBase=True, flags=flags)
+    base = robot.base_pose()  # the robot's mounting: B in the world
+    body = client.loadURDF(path, base[:3].tolist(), base[3:].tolist(), useFixedBase=True, flags=flags)
     joints, links = {}, {}
     for j in range(client.getNumJoints(body)):
         info = client.getJointInfo(body, j)
