@@ -5,7 +5,7 @@ import pytest
 
 from framework.control.chain import ChainModel
 from framework.control.rollout import pose_in_base, recording_in_base
-from framework.errors import ConfigError, UnsupportedError
+from framework.errors import ConfigError
 from framework.geometry import MOUNTINGS, quat_to_matrix
 from framework.interfaces import Recording
 from framework.registry import get
