@@ -11,7 +11,8 @@ SMALL = ["experiment=citr_paper",
                                                          A % ("gentle", "ur5e", "g"), B % ("firm", "ur5e", "f")),
          "protocol.angle_study={robot:franka,task:peg,count:2,conditions:[{name:a,params:{" + SHORT + "}},"
          "{name:b,params:{" + SHORT + ",clearance:0.0003}}]}",
-         "protocol.n_rotations=20", "protocol.samples_per_trial=50"]
+         "protocol.n_rotations=20", "protocol.samples_per_trial=50",
+         "protocol.mounting_study={mountings:[wall],count:1}"]
 
 
 def _runs(cwd):
@@ -50,6 +51,14 @@ def test_protocol_logs_tables_figures_and_accuracies(tmp_path):
     assert acc[0].startswith("group,class,paper class") and len(acc) == 5
     t2 = open(client.download_artifacts(run.info.run_id, "results/table2_ur.csv")).read().splitlines()
     assert t2[0] == "class,gentle,firm" and len(t2) == 3
+    # the classes again on wall-mounted robots, judged by the table-trained classifiers
+    for g in ("franka", "ur"):
+        for c in ("gentle", "firm"):
+            assert 0.0 <= m[f"{g}/mounting/wall/invariant_acc/{c}"] <= 1.0
+            assert 0.0 <= m[f"{g}/mounting/wall/raw_acc/{c}"] <= 1.0
+    mount = open(client.download_artifacts(run.info.run_id, "results/mounting.csv")).read().splitlines()
+    assert mount[0].startswith("group,mounting,class") and len(mount) == 5
+    assert "on a wall" in r.stdout
 
 
 def test_unknown_task_is_refused_before_simulating(tmp_path):

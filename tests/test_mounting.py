@@ -96,3 +96,29 @@ def test_peg_on_a_wall_mounted_franka_inserts_and_reports_in_its_base(backend):
     t, w = tr.t, tr.signals["wrench_B"]
     press = (t > 0.3) & (t < 0.5)
     assert w[press, 0].mean() < -5.0 and abs(w[press, 2].mean()) < 0.5 * abs(w[press, 0].mean())
+
+
+SHORT_PEG = ["task.sweep_time=0.4", "task.press_time=0.2", "task.hold_time=0.1", "task.settle_time=0.1"]
+
+
+def test_train_on_a_table_judge_on_a_wall(tmp_path):
+    """protocol.test_robot: the test trials on a wall-mounted Franka, the training ones on
+    a table; the trial cache keeps them apart."""
+    from conftest import run_cli
+
+    r = run_cli(["task=peg", "feature=citr", "detector=tpem", "protocol.train.success=3",
+                 "protocol.test={success:1,failure:1}", "protocol.test_robot={mounting:wall}"] + SHORT_PEG, tmp_path)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "simulated 5, from cache 0" in r.stdout
+    # the same on a table: the training trials come from the cache, the test ones are new
+    r = run_cli(["task=peg", "feature=citr", "detector=tpem", "protocol.train.success=3",
+                 "protocol.test={success:1,failure:1}"] + SHORT_PEG, tmp_path)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "simulated 2, from cache 3" in r.stdout
+
+
+def test_test_robot_that_cannot_be_mounted_is_refused(tmp_path):
+    from conftest import run_cli
+
+    r = run_cli(["task=door", "robot=pr2", "protocol.test_robot={mounting:wall}"], tmp_path)
+    assert r.returncode == 2 and "mounting" in r.stderr and "Traceback" not in r.stderr

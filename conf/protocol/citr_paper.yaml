@@ -33,6 +33,11 @@ angle_study:
     - {name: "-45/0", params: {xi: -0.7854, phi: 0.0}}
     - {name: "0/+45", params: {xi: 0.0, phi: 0.7854}}
     - {name: "0/-45", params: {xi: 0.0, phi: -0.7854}}
+# beyond the paper: every class again with the robot on a wall and on a ceiling (count
+# trials each), classified by the classifiers trained on the table-mounted trials
+mounting_study:
+  mountings: [wall, ceiling]
+  count: 2
 sample_rates: {franka: 1000, ur5e: 100, ur10e: 100}  # Hz: libfranka 1 kHz; the paper's RTDE recordings at 100 Hz
 fingerprint_width: 200   # columns fingerprints are resampled to for SSIM
 n_rotations: 1000        # random rotations of the test data's frame (Fig. 7)

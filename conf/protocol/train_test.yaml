@@ -7,3 +7,4 @@ train:                # outcome -> number of training trials
 test:                 # outcome -> number of test trials; `failure` spreads over all failure outcomes
   success: 20
   failure: 20
+test_robot: null      # robot parameters that differ for the test trials, e.g. {mounting: wall} (simulated trials only)

@@ -335,7 +335,8 @@ class RotationStudy:
     random rotation of the test data's frame. ``raw``, ``invariant``: (n_rotations,
     n_classes); ``raw_unrotated``, ``invariant_unrotated``: (n_classes,) on the data as
     given; ``rotations``: (n_rotations, 4) quaternions (x, y, z, w) applied;
-    ``invariant_model``: the fitted pipeline on x (``predict(invariant(Z))``)."""
+    ``invariant_model``, ``raw_model``: the fitted pipelines on x
+    (``predict(invariant(Z))``) and on raw Z (``predict(Z.reshape(len(Z), -1))``)."""
 
     classes: tuple
     raw: np.ndarray
@@ -344,9 +345,12 @@ class RotationStudy:
     invariant_unrotated: np.ndarray
     rotations: np.ndarray
     invariant_model: object = None
+    raw_model: object = None
 
 
-def _per_class(y_true: np.ndarray, y_pred: np.ndarray, classes) -> np.ndarray:
+def per_class_accuracy(y_true: np.ndarray, y_pred: np.ndarray, classes) -> np.ndarray:
+    """Per class of ``classes`` the share of its samples predicted as it (NaN for a class
+    with no sample)."""
     return np.array([np.mean(y_pred[y_true == c] == c) if np.any(y_true == c) else np.nan for c in classes])
 
 
@@ -394,14 +398,15 @@ def rotation_study(Z_samples: np.ndarray, labels: Sequence, n_rotations: int = 1
     inv = np.empty_like(raw)
     for r, R in enumerate(mats):
         Zr = np.einsum("ij,njm->nim", R, Zt)
-        raw[r] = _per_class(yt, raw_model.predict(Zr.reshape(len(Zr), -1)), classes)
-        inv[r] = _per_class(yt, inv_model.predict(invariant(Zr)), classes)
+        raw[r] = per_class_accuracy(yt, raw_model.predict(Zr.reshape(len(Zr), -1)), classes)
+        inv[r] = per_class_accuracy(yt, inv_model.predict(invariant(Zr)), classes)
     return RotationStudy(
         classes=classes, raw=raw, invariant=inv,
-        raw_unrotated=_per_class(yt, raw_model.predict(Zt.reshape(len(Zt), -1)), classes),
-        invariant_unrotated=_per_class(yt, inv_model.predict(invariant(Zt)), classes),
+        raw_unrotated=per_class_accuracy(yt, raw_model.predict(Zt.reshape(len(Zt), -1)), classes),
+        invariant_unrotated=per_class_accuracy(yt, inv_model.predict(invariant(Zt)), classes),
         rotations=rots.as_quat(),
         invariant_model=inv_model,
+        raw_model=raw_model,
     )
 
 

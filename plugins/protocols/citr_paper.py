@@ -34,15 +34,22 @@ What it does, per robot group (the paper's two: the Franka, and the URs together
 7. Across robots (beyond the paper): with two groups, the invariant per-sample
    classifier and the nearest fingerprint trained on one group's trials classify the
    other's, over the class ``kind``s the two share.
+8. Mounting (beyond the paper; ``mounting_study``): ``count`` trials of every class with
+   the robot on each of ``mountings`` (a wall, a ceiling: ``Robot.mounting``; the task
+   stays level in the world, so in the base frame its directions and gravity turn),
+   classified per sample by the rotation study's classifiers, trained on the
+   table-mounted training trials only: per-class accuracy raw Z against invariant x, and
+   the invariant classifier's majority vote per trial.
 
 Metrics: ``<group>/invariant_acc/<class>``, ``<group>/raw_acc_mean/<class>``,
 ``<group>/raw_acc_std/<class>``, ``<group>/invariant_acc_std/<class>``,
 ``<group>/nearest_loo_acc``, ``<group>/heldout_acc/<classifier>``,
-``ssim_across_min|max``, ``ssim_within_min|max``, ``across/<train>_to_<test>/<classifier>``.
+``ssim_across_min|max``, ``ssim_within_min|max``, ``across/<train>_to_<test>/<classifier>``,
+``<group>/mounting/<mounting>/raw_acc|invariant_acc/<class>`` and ``.../vote_acc``.
 Files: ``figures/fingerprint_<group>_<class>.png``, ``figures/fig7_<group>.png``,
 ``figures/table2_<group>.png``, ``results/table2_<group>.csv``,
 ``results/table3.csv``, ``results/accuracy.csv`` (ours beside the paper's),
-``results/trials.csv``.
+``results/trials.csv``, ``results/mounting.csv``.
 
 The paper's figures (reported beside ours; the simulation is not tuned to them):
 invariant per-class accuracy Franka [0.65, 0.79, 0.77, 0.94] (peg insertion, Ethernet
@@ -99,6 +106,7 @@ DEFAULT_ANGLES = {"robot": "ur5e", "task": "push", "count": 2, "conditions": [
     for n, xi, phi in (("0/0", 0.0, 0.0), ("+45/0", _Q, 0.0), ("-45/0", -_Q, 0.0), ("0/+45", 0.0, _Q),
                        ("0/-45", 0.0, -_Q))]}
 DEFAULT_RATES = {"franka": 1000, "ur5e": 100, "ur10e": 100}
+DEFAULT_MOUNTING = {"mountings": ["wall", "ceiling"], "count": 2}
 
 
 _KEYS = {"name", "robot", "task", "count", "params", "outcome", "kind", "paper"}
@@ -151,6 +159,18 @@ def _angle_rule(v) -> str | None:
     if not all(isinstance(c, dict) and "name" in c for c in v["conditions"]):
         return msg
     return None
+
+
+def _mounting_rule(v) -> str | None:
+    msg = "null or {mountings: [wall and/or ceiling], count: an integer >= 1}"
+    if v is None:
+        return None
+    if not isinstance(v, dict) or set(v) != {"mountings", "count"}:
+        return msg
+    m, c = v["mountings"], v["count"]
+    if not isinstance(m, (list, tuple)) or not m or not set(m) <= {"wall", "ceiling"}:
+        return msg
+    return None if isinstance(c, int) and not isinstance(c, bool) and c >= 1 else msg
 
 
 def _rates_rule(v) -> str | None:
@@ -218,6 +238,7 @@ class CITRPaper(Protocol):
     param_rules = {
         "groups": _groups_rule,
         "angle_study": _angle_rule,
+        "mounting_study": _mounting_rule,
         "sample_rates": _rates_rule,
         "fingerprint_width": integer_at_least(8),
         "n_rotations": integer_at_least(1),
@@ -229,7 +250,7 @@ class CITRPaper(Protocol):
     }
 
     def __init__(self, groups: dict = DEFAULT_GROUPS, angle_study: dict | None = DEFAULT_ANGLES,
-                 sample_rates: dict = DEFAULT_RATES, fingerprint_width: int = 200, n_rotations: int = 1000,
+                 mounting_study: dict | None = DEFAULT_MOUNTING, sample_rates: dict = DEFAULT_RATES, fingerprint_width: int = 200, n_rotations: int = 1000,
                  samples_per_trial: int = 200, test_share: float = 0.5, max_iter: int = 1000,
                  heldout_width: int = 50, figures: bool = True):
         self._store_params(locals())
@@ -254,11 +275,28 @@ class CITRPaper(Protocol):
             task = self._task(ctx, e["task"], e.get("params") or {})
             task.check_outcome(success_outcome(task, e.get("outcome")))
             task.check_supported(robot, self._backend)
+        for m in self._mountings():
+            for e in (e for g in self.groups.values() for e in g):
+                robot = self._robot(ctx, e["robot"], m)
+                self._task(ctx, e["task"], e.get("params") or {}).check_supported(robot, self._backend)
 
-    def _robot(self, ctx, name):
-        if name not in self._robots:
-            self._robots[name] = ctx.build("robot", name)
-        return self._robots[name]
+    def _mountings(self) -> list:
+        return list(self.mounting_study["mountings"]) if self.mounting_study else []
+
+    def _robot(self, ctx, name, mounting=None):
+        key = (name, mounting)
+        if key not in self._robots:
+            if mounting is None:
+                self._robots[key] = ctx.build("robot", name)
+            else:
+                robot = ctx.build("robot", name)
+                if "mounting" not in robot.get_params():
+                    raise ConfigError(f"citr_paper: mounting_study needs robots that can be mounted on a wall "
+                                      f"or a ceiling; robot {name!r} cannot (set protocol.mounting_study=null)")
+                robot = ctx.build("robot", name, mounting=mounting)
+                robot.validate()
+                self._robots[key] = robot
+        return self._robots[key]
 
     def _task(self, ctx, name, params):
         key = (name, repr(sorted(params.items())))
@@ -298,14 +336,33 @@ class CITRPaper(Protocol):
                     jobs.append((task, robot, self._backend, TrialSpec(outcome, trial_seed(ctx.seed, tag, outcome, i),
                                                                         "citr")))
                     tags.append(("__angles__", c["name"], c["name"]))
+        for m in self._mountings():
+            for gname, entries in self.groups.items():
+                for e in entries:
+                    task = self._task(ctx, e["task"], e.get("params") or {})
+                    robot = self._robot(ctx, e["robot"], m)
+                    tag = f"citr/{gname}/{e['name']}/{e['robot']}/{m}"
+                    outcome = success_outcome(task, e.get("outcome"))
+                    for i in range(self.mounting_study["count"]):
+                        jobs.append((task, robot, self._backend,
+                                     TrialSpec(outcome, trial_seed(ctx.seed, tag, outcome, i), "citr")))
+                        tags.append((f"__mount__/{m}/{gname}", e["name"], e.get("kind") or e["name"]))
         trials, _ = ctx.simulate_achieved(jobs, "citr trials")
         groups, angles, left_out = {g: [] for g in self.groups}, [], []
+        mounted = {(m, g): [] for m in self._mountings() for g in self.groups}
         for (task, robot, _b, spec), (g, name, kind), tr in zip(jobs, tags, trials):
             if not tr.success:
                 left_out.append((g, name, robot.plugin_name, spec.seed, tr.label))
                 continue
             tr = decimate(tr, (self.sample_rates or {}).get(robot.plugin_name))
-            (angles.append((name, tr)) if g == "__angles__" else groups[g].append((name, kind, tr)))
+            if g == "__angles__":
+                angles.append((name, tr))
+            elif g.startswith("__mount__/"):
+                _, m, gname = g.split("/", 2)
+                mounted[(m, gname)].append((name, kind, tr))
+            else:
+                groups[g].append((name, kind, tr))
+        self._mounted = mounted
         return groups, angles, left_out
 
     # -- the protocol -----------------------------------------------------------------
@@ -314,7 +371,7 @@ class CITRPaper(Protocol):
         groups, angles, left_out = self._simulate(ctx)
         metrics: dict[str, float] = {"trials_left_out": float(len(left_out))}
         rng = np.random.default_rng(ctx.seed)
-        rows_acc, rows_trials = [], []
+        rows_acc, rows_trials, rows_mount = [], [], []
         within, across = [], []
         data = {}
         for gname, items in groups.items():
@@ -393,6 +450,11 @@ class CITRPaper(Protocol):
             held = self._heldout(X, fps, names, train, test, study.invariant_model)
             for k, v in held.items():
                 metrics[f"{gname}/heldout_acc/{k}"] = v
+            # 8. mounted on a wall, a ceiling: the table-trained classifiers
+            for m in self._mountings():
+                items_m = self._mounted.get((m, gname), [])
+                if items_m:
+                    metrics.update(self._mounting(feat, study, items_m, gname, m, rows_mount))
             data[gname] = dict(stacks=stacks, fps=fps, names=names, kinds=[k for _, k, _ in items])
         metrics["ssim_across_min"] = float(min(across)) if across else float("nan")
         metrics["ssim_across_max"] = float(max(across)) if across else float("nan")
@@ -424,9 +486,13 @@ class CITRPaper(Protocol):
                                   rows_acc), "results/accuracy.csv")
         ctx.tracker.log_text(_csv(["group", "class", "robot", "task", "seed", "samples", "duration s"], rows_trials),
                              "results/trials.csv")
+        if rows_mount:
+            ctx.tracker.log_text(_csv(["group", "mounting", "class", "trials", "raw (table test)", "raw",
+                                       "invariant (table test)", "invariant", "invariant vote"], rows_mount),
+                                 "results/mounting.csv")
         if left_out:
             ctx.tracker.log_text(_csv(["group", "class", "robot", "seed", "label"], left_out), "results/left_out.csv")
-        self._rows_acc, self._left_out = rows_acc, left_out
+        self._rows_acc, self._left_out, self._rows_mount = rows_acc, left_out, rows_mount
         metrics["wall_s"] = time.perf_counter() - t0
         return metrics
 
@@ -440,6 +506,31 @@ class CITRPaper(Protocol):
             Zs.append(Z[take])
             ys += [names[i]] * len(take)
         return np.concatenate(Zs), np.asarray(ys)
+
+    def _mounting(self, feat, study, items, gname, m, rows) -> dict[str, float]:
+        """Per-class accuracy on the trials ``items`` of robots mounted ``m`` of the
+        rotation study's raw and invariant classifiers (trained on the table-mounted
+        training trials), beside theirs on the table test trials; rows into ``rows``."""
+        names = [n for n, _, _ in items]
+        stacks = [feat.stack(tr) for _, _, tr in items]
+        Z, y = self._samples(stacks, names, range(len(items)))
+        raw = citr_mod.per_class_accuracy(y, study.raw_model.predict(Z.reshape(len(Z), -1)), study.classes)
+        inv = citr_mod.per_class_accuracy(y, study.invariant_model.predict(citr_mod.invariant(Z)), study.classes)
+        out = {}
+        votes = []
+        for (n, _, _), (_, Zi, _) in zip(items, stacks):
+            pred = study.invariant_model.predict(citr_mod.invariant(Zi))
+            votes.append(Counter(pred.tolist()).most_common(1)[0][0] == n)
+        for ci, c in enumerate(study.classes):
+            if not np.isfinite(raw[ci]):
+                continue
+            out[f"{gname}/mounting/{m}/raw_acc/{c}"] = float(raw[ci])
+            out[f"{gname}/mounting/{m}/invariant_acc/{c}"] = float(inv[ci])
+            rows.append((gname, m, c, names.count(c), float(study.raw_unrotated[ci]), float(raw[ci]),
+                         float(study.invariant_unrotated[ci]), float(inv[ci]),
+                         float(np.mean([v for v, n in zip(votes, names) if n == c]))))
+        out[f"{gname}/mounting/{m}/vote_acc"] = float(np.mean(votes))
+        return out
 
     def _heldout(self, X, fps, names, train, test, model) -> dict[str, float]:
         """Accuracy over the held-out trials (their invariants ``X``) of: the per-sample
@@ -513,6 +604,9 @@ class CITRPaper(Protocol):
         across = sorted(k for k in metrics if k.startswith("across/") and not k.endswith("n_classes"))
         if across:
             lines.append("across robots: " + ", ".join(f"{k[7:]} {metrics[k]:.2f}" for k in across))
+        for g, m, c, _n, rt, rm, it, im, _v in getattr(self, "_rows_mount", []):
+            lines.append(f"{g:<8} {c:<22} on a {m:<7}: raw {rm:4.2f} (table {rt:4.2f}), invariant {im:4.2f} "
+                         f"(table {it:4.2f})")
         if getattr(self, "_left_out", None):
             lines.append(f"left out (requested outcome not achieved): {len(self._left_out)} trials, "
                          "see results/left_out.csv")

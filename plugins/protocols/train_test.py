@@ -6,7 +6,9 @@ onset to first alarm, one row per test trial, the figures and the fitted model.
 Trials are simulated by the ``task`` on the ``robot`` and ``backend`` (cached by config
 and seed), or read by a ``dataset``. Parameters: ``train`` and ``test``, outcome ->
 count (``success``/``failure``, where the task has no outcome of that name, spread over
-its successful or failed outcomes). Trial seeds derive from the experiment's ``seed``,
+its successful or failed outcomes); ``test_robot``, robot parameters that differ for the
+test trials (e.g. ``{mounting: wall}``: train on a table-mounted robot, judge its trials
+on a wall; None: the same robot). Trial seeds derive from the experiment's ``seed``,
 the split, the outcome and the index (framework.cache.trial_seed).
 """
 from __future__ import annotations
@@ -31,15 +33,21 @@ def _counts_rule(value) -> str | None:
 class TrainTest(Protocol):
     """Train on ``train`` (outcome -> count), judge ``test`` (outcome -> count)."""
 
-    param_rules = {"train": _counts_rule, "test": _counts_rule}
+    param_rules = {"train": _counts_rule, "test": _counts_rule,
+                   "test_robot": lambda v: None if v is None or isinstance(v, dict) else
+                   "null or a mapping of robot parameters for the test trials"}
 
-    def __init__(self, train: dict = {"success": 20}, test: dict = {"success": 20, "failure": 20}):  # noqa: B006
+    def __init__(self, train: dict = {"success": 20}, test: dict = {"success": 20, "failure": 20},  # noqa: B006
+                 test_robot: dict | None = None):
         # the defaults are never changed in place: the counts are copied where they are used
         self.train = train
         self.test = test
+        self.test_robot = test_robot
 
     def check(self, ctx) -> None:
         self._feature, self._detector = ctx.build("feature"), ctx.build("detector")
+        if self.test_robot and ctx.selected("dataset"):
+            raise ConfigError("protocol.test_robot applies to simulated trials; a dataset's trials have their robot")
         source = DatasetTrials(ctx, self) if ctx.selected("dataset") else SimulatedTrials(ctx, self)
         missing = sorted(set(self._feature.requires) - source.provided) if source.provided is not None else []
         if missing:
@@ -140,6 +148,10 @@ class SimulatedTrials:
     def __init__(self, ctx, protocol: TrainTest):
         self.ctx = ctx
         self.robot, self.backend, self.task = (ctx.build(k) for k in ("robot", "backend", "task"))
+        self.test_robot = self.robot
+        if protocol.test_robot:
+            self.test_robot = ctx.build("robot", **dict(protocol.test_robot))
+            self.test_robot.validate()
         detector = protocol._detector
         self.train_counts = outcome_counts(protocol.train, self.task, "train")
         self.test_counts = outcome_counts(protocol.test, self.task, "test")
@@ -156,13 +168,14 @@ class SimulatedTrials:
         self.specs_test = ctx.specs(self.task, self.test_counts, "test")
         self.requested_test = dict(self.test_counts)
         self.task.check_supported(self.robot, self.backend)
+        self.task.check_supported(self.test_robot, self.backend)
+        self.test_robot.base_pose()  # a mounting the robot cannot take is refused here
         self.provided = self.task.provided_signals(self.robot)
         self.names = {k: getattr(self, k).plugin_name for k in ("robot", "backend", "task")}
 
     def load(self):
-        args = (self.task, self.robot, self.backend)
-        train = self.ctx.simulate(*args, self.specs_train, "train")
-        test = self.ctx.simulate(*args, self.specs_test, "test")
+        train = self.ctx.simulate(self.task, self.robot, self.backend, self.specs_train, "train")
+        test = self.ctx.simulate(self.task, self.test_robot, self.backend, self.specs_test, "test")
         # trials whose requested outcome did not happen are left out, and reported
         train, out_train = split_unachieved(train)
         test, out_test = split_unachieved(test)
