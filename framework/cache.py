@@ -18,8 +18,8 @@ from typing import Any, Sequence
 import numpy as np
 from tqdm.auto import tqdm
 
-from framework.errors import CorruptFileError
-from framework.trial import FORMAT_VERSION, Trial
+from framework.errors import CorruptFileError, SimulationDiverged
+from framework.trial import FORMAT_VERSION, UNACHIEVED, Trial
 
 log = logging.getLogger(__name__)
 
@@ -79,7 +79,14 @@ class TrialCache:
 
 
 def _simulate(task, robot, backend, spec: TrialSpec) -> Trial:
-    return task.run(robot, backend, spec.outcome, spec.seed)
+    """One trial; a run that diverged numerically is an unachieved trial naming why (it
+    is left out and reported like any trial whose requested outcome did not happen)."""
+    try:
+        return task.run(robot, backend, spec.outcome, spec.seed)
+    except SimulationDiverged as exc:
+        return Trial(t=np.zeros(1), signals={}, label=UNACHIEVED,
+                     meta={"requested": spec.outcome, "unachieved": str(exc), "seed": int(spec.seed),
+                           "task": task.plugin_name, "robot": robot.plugin_name, "backend": backend.plugin_name})
 
 
 def generate_trials(

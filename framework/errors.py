@@ -19,3 +19,10 @@ class InvalidInput(FrameworkError, ValueError):
 
 class UnsupportedError(FrameworkError):
     """A plugin combination that cannot work (a robot that cannot do a task, ...)."""
+
+
+class SimulationDiverged(RuntimeError):
+    """A simulated run whose state stopped being finite (the controller met a singular
+    Jacobian, the engine's state became NaN): the trial generator turns it into an
+    unachieved trial that names the cause, so one diverging trial does not end an
+    experiment (framework.cache)."""

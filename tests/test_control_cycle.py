@@ -80,3 +80,39 @@ def test_compiled_cycle_gives_the_plain_paths_torques_and_rows(engine):
         assert all(np.array_equal(x, y) for x, y in zip(f, p))
     assert np.array_equal(ctl_f._int, ctl_p._int) and ctl_f._int[:, 3].any()  # integral state advanced
     assert np.all(fused.pose[:, 6] >= 0)  # the recorded quaternion's sign (Recording contract)
+
+
+class _Diverges(_Moves):
+    """The set-point jumps to NaN after 10 ms: the torques, then the state, stop being finite."""
+
+    def command(self, k, t, state):
+        target = super().command(k, t, state)
+        if t > 0.01:
+            target.position = np.full(3, np.nan)
+        return target
+
+
+def test_a_diverging_run_is_an_unachieved_trial_naming_when():
+    from framework.cache import TrialSpec, _simulate
+    from framework.errors import SimulationDiverged
+    from framework.registry import get
+    from framework.trial import UNACHIEVED
+
+    robot, backend = get("robot", "franka")(), get("backend", "pybullet")()
+    with backend.create(robot, seed=3) as sim:
+        start = np.concatenate((np.asarray(robot.work_point, float), Q_DOWN))
+        q0 = reach(sim.model, start, np.asarray(robot.home, float), robot, "test", start, "x")
+        sim.reset(q0)
+        with pytest.raises(SimulationDiverged, match=r"diverged at t = 0\.01"):
+            rollout(sim, robot, CartesianImpedance(robot, sim.model, q0), _Diverges(start, q0),
+                    settle_time=0.02, duration=0.08)
+
+    class _Task:
+        plugin_name = "stub"
+
+        def run(self, robot, backend, outcome, seed):
+            raise SimulationDiverged("the simulation diverged at t = 1.234 s (state not finite)")
+
+    tr = _simulate(_Task(), robot, backend, TrialSpec("success", 7, "train"))
+    assert tr.label == UNACHIEVED and tr.meta["seed"] == 7 and tr.meta["requested"] == "success"
+    assert "1.234 s" in tr.meta["unachieved"]

@@ -18,7 +18,8 @@ the Sim's ``control_inputs()`` and the controller's ``read``); ``skill.command(k
 state)`` (the skill may act on its scene here: mechanism forces, grasps) returns the
 Target or None to end; the controller's torque and the recorded row (one compiled call,
 ``kernel.act``, with the hook); ``sim.step``; the sensor reads;
-``skill.observe(k, t)`` (what the skill's program senses after the step).
+``skill.observe(k, t)`` (what the skill's program senses after the step). A run whose
+state stops being finite raises ``SimulationDiverged`` naming the time.
 
 ``trial_signals`` and ``skill_meta`` give what every task's Trial carries: the robot's
 sensor signals (its own noise and estimation), the wrench in the skill frame S, the time
@@ -33,7 +34,7 @@ import numpy as np
 
 from framework.control.impedance import CartesianImpedance, ControlState, Target
 from framework.control.kernel import act, measure, measure_at, record_row, row_width, state_size, state_views
-from framework.errors import UnsupportedError
+from framework.errors import SimulationDiverged, UnsupportedError
 from framework.interfaces import Recording
 from framework.geometry import quat_conj, quat_mul, quat_to_matrix
 
@@ -156,7 +157,12 @@ def rollout(sim, robot, controller: CartesianImpedance, skill: Skill, *, settle_
         if k >= buf.n:
             buf.ensure(k)
             ROWS, FT = buf.rows, buf.ft
-        control(k, state, target, tau, ROWS)
+        try:
+            control(k, state, target, tau, ROWS)
+        except ValueError as exc:  # the law's solve on a state gone non-finite
+            if np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.J)):
+                raise
+            raise SimulationDiverged(f"the simulation diverged at t = {t:.3f} s ({exc})") from None
         step(tau)
         if ft is not None:
             FT[k] = ft()
@@ -164,6 +170,9 @@ def rollout(sim, robot, controller: CartesianImpedance, skill: Skill, *, settle_
             contacts[link].append(sim.contacts_on(link))
         observe(k, t)
         k += 1
+    if not np.all(np.isfinite(ROWS[:k])):
+        bad = int(np.argmax(~np.all(np.isfinite(ROWS[:k]), axis=1)))
+        raise SimulationDiverged(f"the simulation diverged at t = {(bad - n_pre) * dt:.3f} s (state not finite)")
     return Recording(dt=dt, **buf.arrays(k), calibration=slice(n_pre - n_cal, n_pre), record=slice(n_pre, k),
                      extra={"contacts": contacts} if pads else {})
 
