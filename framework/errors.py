@@ -22,7 +22,7 @@ class UnsupportedError(FrameworkError):
 
 
 class SimulationDiverged(RuntimeError):
-    """A simulated run whose state stopped being finite (the controller met a singular
-    Jacobian, the engine's state became NaN): the trial generator turns it into an
+    """A simulated run whose state stopped being finite or whose arm ran into a singular
+    Jacobian (the controller cannot go on): the trial generator turns it into an
     unachieved trial that names the cause, so one diverging trial does not end an
     experiment (framework.cache)."""

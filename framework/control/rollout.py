@@ -19,7 +19,8 @@ state)`` (the skill may act on its scene here: mechanism forces, grasps) returns
 Target or None to end; the controller's torque and the recorded row (one compiled call,
 ``kernel.act``, with the hook); ``sim.step``; the sensor reads;
 ``skill.observe(k, t)`` (what the skill's program senses after the step). A run whose
-state stops being finite raises ``SimulationDiverged`` naming the time.
+state stops being finite, or whose arm runs into a singular Jacobian, raises
+``SimulationDiverged`` naming the time.
 
 ``trial_signals`` and ``skill_meta`` give what every task's Trial carries: the robot's
 sensor signals (its own noise and estimation), the wrench in the skill frame S, the time
@@ -159,10 +160,9 @@ def rollout(sim, robot, controller: CartesianImpedance, skill: Skill, *, settle_
             ROWS, FT = buf.rows, buf.ft
         try:
             control(k, state, target, tau, ROWS)
-        except ValueError as exc:  # the law's solve on a state gone non-finite
-            if np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.J)):
-                raise
-            raise SimulationDiverged(f"the simulation diverged at t = {t:.3f} s ({exc})") from None
+        except ValueError as exc:  # the law's solve met a singular J J^T: the arm ran away
+            what = "state not finite" if not np.all(np.isfinite(state.q)) else str(exc)
+            raise SimulationDiverged(f"the simulation diverged at t = {t:.3f} s ({what})") from None
         step(tau)
         if ft is not None:
             FT[k] = ft()
