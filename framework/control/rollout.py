@@ -20,7 +20,8 @@ Target or None to end; the controller's torque and the recorded row (one compile
 ``kernel.act``, with the hook); ``sim.step``; the sensor reads;
 ``skill.observe(k, t)`` (what the skill's program senses after the step). A run whose
 state stops being finite, or whose arm runs into a singular Jacobian, raises
-``SimulationDiverged`` naming the time.
+``SimulationDiverged`` naming the time (``trial_signals`` too, for a recording that
+passed a singular posture, where the wrench estimate is undefined).
 
 ``trial_signals`` and ``skill_meta`` give what every task's Trial carries: the robot's
 sensor signals (its own noise and estimation), the wrench in the skill frame S, the time
@@ -229,7 +230,13 @@ def trial_signals(rec: Recording, robot, model, rng: np.random.Generator,
     if robot.mounting != "table":  # the run in the world W, the sensors in the robot's base B
         rec = recording_in_base(rec, robot.base_pose())
         skill_frame = None if skill_frame is None else pose_in_base(skill_frame, robot.base_pose())
-    signals = robot.signals(rec, model, rng)
+    try:
+        signals = robot.signals(rec, model, rng)
+    except np.linalg.LinAlgError:  # the estimator's J J^T solve: the arm passed a singular posture
+        JJt = np.einsum("nij,nkj->nik", rec.jacobian, rec.jacobian)
+        k = int(np.argmin(np.abs(np.linalg.det(JJt))))
+        raise SimulationDiverged(f"the arm passed a singular posture at t = {(k - rec.record.start) * rec.dt:.3f} s "
+                                 "(J J^T singular: the wrench estimate is undefined)") from None
     t = signals.pop("__t__", None)  # a robot that streams below its control rate
     if skill_frame is not None:
         wrench_B = signals["wrench_B"]
