@@ -116,3 +116,22 @@ def test_a_diverging_run_is_an_unachieved_trial_naming_when():
     tr = _simulate(_Task(), robot, backend, TrialSpec("success", 7, "train"))
     assert tr.label == UNACHIEVED and tr.meta["seed"] == 7 and tr.meta["requested"] == "success"
     assert "1.234 s" in tr.meta["unachieved"]
+
+
+def test_a_recording_through_a_singular_posture_is_a_diverged_simulation():
+    from framework.control import trial_signals
+    from framework.control.chain import ChainModel
+    from framework.errors import SimulationDiverged
+    from framework.interfaces import Recording
+    from framework.registry import get
+
+    robot = get("robot", "franka")()
+    model = ChainModel(robot.urdf_path(), robot.arm_joints, frames=robot.frames, ee_frame=robot.ee_frame)
+    n = 50
+    q = np.tile(np.asarray(robot.home), (n, 1))
+    J = np.tile(model.jacobian(q[0]), (n, 1, 1))
+    J[30, 3:] = 0.0  # no angular rows at sample 30: J J^T singular there
+    rec = Recording(dt=0.001, q=q, dq=np.zeros_like(q), tau_cmd=np.zeros_like(q), pose=np.tile(model.fk(q[0]), (n, 1)),
+                    jacobian=J, calibration=slice(0, 10), record=slice(10, n))
+    with pytest.raises(SimulationDiverged, match=r"singular posture at t = 0\.020 s"):
+        trial_signals(rec, robot, model, np.random.default_rng(0))
