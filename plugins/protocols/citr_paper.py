@@ -352,7 +352,12 @@ class CITRPaper(Protocol):
         mounted = {(m, g): [] for m in self._mountings() for g in self.groups}
         for (task, robot, _b, spec), (g, name, kind), tr in zip(jobs, tags, trials):
             if not tr.success:
-                left_out.append((g, name, robot.plugin_name, spec.seed, tr.label))
+                where = g
+                if g.startswith("__mount__/"):
+                    where = "{2} on a {1}".format(*g.split("/", 2))
+                elif g == "__angles__":
+                    where = "angle study"
+                left_out.append((where, name, robot.plugin_name, spec.seed, tr.meta.get("unachieved", tr.label)))
                 continue
             tr = decimate(tr, (self.sample_rates or {}).get(robot.plugin_name))
             if g == "__angles__":
@@ -491,7 +496,7 @@ class CITRPaper(Protocol):
                                        "invariant (table test)", "invariant", "invariant vote"], rows_mount),
                                  "results/mounting.csv")
         if left_out:
-            ctx.tracker.log_text(_csv(["group", "class", "robot", "seed", "label"], left_out), "results/left_out.csv")
+            ctx.tracker.log_text(_csv(["group", "class", "robot", "seed", "why"], left_out), "results/left_out.csv")
         self._rows_acc, self._left_out, self._rows_mount = rows_acc, left_out, rows_mount
         metrics["wall_s"] = time.perf_counter() - t0
         return metrics
