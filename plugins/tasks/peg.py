@@ -50,8 +50,8 @@ Physics model (pybullet)
     it, finger-peg collisions off); from the grasp on the solver runs at least
     ``solver_iterations`` (100) iterations a step: with pybullet's 50 after a grasp the
     held peg strayed up to 0.061 mm from the grasp pose (outcome blocked, seed 1; 0.036 mm
-    with 100, at about 20 % more CPU; benchmarks/bench_speed.py --grasp), a good part of
-    the 0.1 mm clearance. The hole is a static compound of primitive boxes:
+    with 100, at 18-32 % more CPU: 1.3-1.4 s a trial become 1.5-1.8 s; benchmarks/
+    bench_speed.py --grasp), a good part of the 0.1 mm clearance. The hole is a static compound of primitive boxes:
     ``n_facets`` boxes whose inner faces form a regular polygon with inscribed radius =
     hole radius (a circular peg touches only the faces, so the clearance is exact), a
     45 degree chamfer ring of tilted boxes (``chamfer`` wide) and a surface ring, plus a

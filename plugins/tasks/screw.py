@@ -123,8 +123,8 @@ Physics model (pybullet)
     bore contacts yields 0.2-0.3 mm sideways under a few N and the tooth slips off the
     0.35 mm flank, with 40 the detection sees false drops, with 80 the held screw strays
     up to 0.11 mm from its grasp pose (success_first_turn, seed 1), with 300 at most
-    0.045 mm on the three outcomes with a screw, at about 25 % more CPU (all measured;
-    benchmarks/bench_speed.py --grasp). Friction:
+    0.045 mm on the three outcomes with a screw, at 77 % more CPU (a success_first_turn
+    trial 10.3 s with 80, 18.2 s with 300; all measured; benchmarks/bench_speed.py --grasp). Friction:
     the screw carries 1.0, the hole and the seat the sampled coefficient (pybullet
     multiplies them). The countersink: in the insert the hand runs
     up to 0.23 mm off the hole axis (the impedance's lag, the same on every engine),
