@@ -228,8 +228,9 @@ def trial_signals(rec: Recording, robot, model, rng: np.random.Generator,
     F/T wrenches in W) is brought into its base frame B first (``recording_in_base``):
     the signals are in B, as the robot reports them."""
     if robot.mounting != "table":  # the run in the world W, the sensors in the robot's base B
-        rec = recording_in_base(rec, robot.base_pose())
-        skill_frame = None if skill_frame is None else pose_in_base(skill_frame, robot.base_pose())
+        base = robot.base_pose()
+        rec = recording_in_base(rec, base)
+        skill_frame = None if skill_frame is None else pose_in_base(skill_frame, base)
     try:
         signals = robot.signals(rec, model, rng)
     except np.linalg.LinAlgError:  # the estimator's J J^T solve: the arm passed a singular posture
@@ -255,11 +256,11 @@ def skill_meta(task, robot, backend_name: str, outcome: str, seed: int, phases, 
     phases ([name, start s]) and the model's mass scale (``model.mass_scale``)."""
     meta = {"robot": robot.plugin_name, "task": task.plugin_name, "backend": backend_name,
             "outcome": outcome, "seed": int(seed), "rate": float(robot.control_rate)}
+    mounted = robot.mounting != "table"
     if skill_frame is not None:
-        if robot.mounting != "table":
-            skill_frame = pose_in_base(skill_frame, robot.base_pose())
-        meta["skill_frame"] = [float(x) for x in skill_frame]
-    if robot.mounting != "table":
+        meta["skill_frame"] = [float(x) for x in (pose_in_base(skill_frame, robot.base_pose()) if mounted
+                                                  else skill_frame)]
+    if mounted:
         meta["mounting"] = robot.mounting
     meta["phases"] = [[str(name), float(t0)] for name, t0 in phases]
     if model is not None:
@@ -268,35 +269,25 @@ def skill_meta(task, robot, backend_name: str, outcome: str, seed: int, phases, 
 
 
 def pose_in_base(pose_W, base_W) -> np.ndarray:
-    """A pose (7,) given in the world W as seen from the robot's base B at ``base_W``
-    (the pose of B in W, ``Robot.base_pose``)."""
+    """Poses (7,) or (N, 7) given in the world W as seen from the robot's base B at
+    ``base_W`` (the pose of B in W, ``Robot.base_pose``)."""
+    pose_W = np.asarray(pose_W, float)
     R_WB = quat_to_matrix(base_W[3:])
-    p = R_WB.T @ (np.asarray(pose_W[:3], float) - base_W[:3])
-    return np.concatenate((p, quat_mul(quat_conj(base_W[3:]), pose_W[3:])))
+    q = quat_mul(quat_conj(base_W[3:]), pose_W[..., 3:].T).T  # quat_mul on the rows' components
+    return np.concatenate(((pose_W[..., :3] - base_W[:3]) @ R_WB, q), axis=-1)
 
 
 def recording_in_base(rec: Recording, base_W) -> Recording:
     """A copy of ``rec`` with its W quantities in the base frame B at ``base_W``: the
-    poses, the Jacobians' linear and angular rows, the F/T wrenches (force and moment
-    rotated; the moment is about the sensor, which moves with them). The joint-space
-    arrays are frame-free; the tactile contacts (``extra``) are not converted, so a
-    robot with tactile pads cannot be mounted (none of them lists ``mounted``)."""
+    poses (quaternions with w >= 0, as the chain model gives them), the Jacobians' linear
+    and angular rows, the F/T wrenches (force and moment rotated; the moment is about the
+    sensor, which moves with them). The joint-space arrays are frame-free; the tactile
+    contacts (``extra``) are not converted, so a robot with tactile pads cannot be
+    mounted (none of them lists ``mounted``)."""
     R_BW = quat_to_matrix(base_W[3:]).T
-    q_BW = quat_conj(base_W[3:])
-    pose = rec.pose.copy()
-    pose[:, :3] = (rec.pose[:, :3] - base_W[:3]) @ R_BW.T
-    pose[:, 3:] = quat_mul_rows(q_BW, rec.pose[:, 3:])
-    J = rec.jacobian.copy()
-    J[:, :3] = np.einsum("ij,kjn->kin", R_BW, rec.jacobian[:, :3])
-    J[:, 3:] = np.einsum("ij,kjn->kin", R_BW, rec.jacobian[:, 3:])
-    ft = None if rec.ft is None else np.concatenate((rec.ft[:, :3] @ R_BW.T, rec.ft[:, 3:] @ R_BW.T), axis=1)
+    pose = pose_in_base(rec.pose, base_W)
+    pose[:, 3:] *= np.where(pose[:, 6:7] < 0, -1.0, 1.0)
+    n = len(rec.jacobian)
+    J = np.einsum("ij,kbjn->kbin", R_BW, rec.jacobian.reshape(n, 2, 3, -1)).reshape(rec.jacobian.shape)
+    ft = None if rec.ft is None else (rec.ft.reshape(-1, 2, 3) @ R_BW.T).reshape(-1, 6)
     return dataclasses.replace(rec, pose=pose, jacobian=J, ft=ft)
-
-
-def quat_mul_rows(a, B) -> np.ndarray:
-    """a * b for each row b of ``B`` (N, 4), quaternions (x, y, z, w)."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = B[:, 0], B[:, 1], B[:, 2], B[:, 3]
-    out = np.stack((aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
-                    aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz), axis=1)
-    return np.where(out[:, 3:4] < 0, -out, out)  # w >= 0, as the chain model gives poses
