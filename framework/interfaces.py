@@ -14,6 +14,7 @@ from typing import Any, ClassVar, Sequence
 import numpy as np
 
 from framework.errors import ConfigError, InvalidInput, UnsupportedError
+from framework.geometry import MOUNTINGS, matrix_to_quat
 from framework.params import Plugin
 from framework.scene import IDENTITY_POSE, Box, ConvexHull, Cylinder, MechLink
 from framework.trial import Trial
@@ -82,9 +83,12 @@ class Robot(Plugin, ABC):
         if self.mounting in self.mounted:
             self.home = tuple(self.mounted[self.mounting][1])
 
+    def _validate_extra(self) -> None:
+        """A mounting the robot does not list is refused (``base_pose``)."""
+        self.base_pose()
+
     def base_pose(self) -> np.ndarray:
         """The pose (7,) of B in the world W: position (m) and quaternion (x, y, z, w)."""
-        from framework.geometry import MOUNTINGS, matrix_to_quat
         if self.mounting == "table":
             return np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
         if self.mounting not in self.mounted:

@@ -169,7 +169,6 @@ class SimulatedTrials:
         self.requested_test = dict(self.test_counts)
         self.task.check_supported(self.robot, self.backend)
         self.task.check_supported(self.test_robot, self.backend)
-        self.test_robot.base_pose()  # a mounting the robot cannot take is refused here
         self.provided = self.task.provided_signals(self.robot)
         self.names = {k: getattr(self, k).plugin_name for k in ("robot", "backend", "task")}
 
