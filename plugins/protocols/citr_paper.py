@@ -289,13 +289,10 @@ class CITRPaper(Protocol):
             if mounting is None:
                 self._robots[key] = ctx.build("robot", name)
             else:
-                robot = ctx.build("robot", name)
-                if "mounting" not in robot.get_params():
+                if mounting not in ctx.plugin("robot", name).mounted:
                     raise ConfigError(f"citr_paper: mounting_study needs robots that can be mounted on a wall "
                                       f"or a ceiling; robot {name!r} cannot (set protocol.mounting_study=null)")
-                robot = ctx.build("robot", name, mounting=mounting)
-                robot.validate()
-                self._robots[key] = robot
+                self._robots[key] = ctx.build("robot", name, mounting=mounting).validate()
         return self._robots[key]
 
     def _task(self, ctx, name, params):
@@ -311,62 +308,45 @@ class CITRPaper(Protocol):
     # -- trials -----------------------------------------------------------------------
     def _simulate(self, ctx):
         """{group: [(class name, kind, trial)]}, the angle study's [(condition, trial)],
-        and the trials left out (unachieved) as (group, class, seed)."""
+        and the trials left out (unachieved) as (where, class, robot, seed, why); the
+        mounted trials go to ``self._mounted`` {(mounting, group): [(class, kind, trial)]}."""
         from framework.cache import TrialSpec, trial_seed
 
-        jobs, tags = [], []
-        for gname, entries in self.groups.items():
-            for e in entries:
-                task = self._task(ctx, e["task"], e.get("params") or {})
-                robot = self._robot(ctx, e["robot"])
-                tag = f"citr/{gname}/{e['name']}/{e['robot']}"
-                outcome = success_outcome(task, e.get("outcome"))
-                for i in range(e["count"]):
-                    jobs.append((task, robot, self._backend, TrialSpec(outcome, trial_seed(ctx.seed, tag, outcome, i),
-                                                                        "citr")))
-                    tags.append((gname, e["name"], e.get("kind") or e["name"]))
+        groups = {g: [] for g in self.groups}
+        mounted = {(m, g): [] for m in self._mountings() for g in self.groups}
+        angles = []
+        jobs, tags = [], []  # tags: (where, the list the trial goes to, class name, kind)
+
+        def add(task, robot, tag, outcome, count, where, dest, name, kind):
+            for i in range(count):
+                jobs.append((task, robot, self._backend, TrialSpec(outcome, trial_seed(ctx.seed, tag, outcome, i),
+                                                                    "citr")))
+                tags.append((where, dest, name, kind))
+
+        for m in [None] + self._mountings():  # the table first, then each mounting
+            for gname, entries in self.groups.items():
+                for e in entries:
+                    task = self._task(ctx, e["task"], e.get("params") or {})
+                    tag = f"citr/{gname}/{e['name']}/{e['robot']}" + ("" if m is None else f"/{m}")
+                    add(task, self._robot(ctx, e["robot"], m), tag, success_outcome(task, e.get("outcome")),
+                        e["count"] if m is None else self.mounting_study["count"],
+                        gname if m is None else f"{gname} on a {m}",
+                        groups[gname] if m is None else mounted[(m, gname)], e["name"], e.get("kind") or e["name"])
         if self.angle_study:
             a = self.angle_study
             robot = self._robot(ctx, a["robot"])
             for c in a["conditions"]:
                 task = self._task(ctx, a["task"], c.get("params") or {})
-                tag = f"citr/angles/{c['name']}"
-                outcome = success_outcome(task)
-                for i in range(a["count"]):
-                    jobs.append((task, robot, self._backend, TrialSpec(outcome, trial_seed(ctx.seed, tag, outcome, i),
-                                                                        "citr")))
-                    tags.append(("__angles__", c["name"], c["name"]))
-        for m in self._mountings():
-            for gname, entries in self.groups.items():
-                for e in entries:
-                    task = self._task(ctx, e["task"], e.get("params") or {})
-                    robot = self._robot(ctx, e["robot"], m)
-                    tag = f"citr/{gname}/{e['name']}/{e['robot']}/{m}"
-                    outcome = success_outcome(task, e.get("outcome"))
-                    for i in range(self.mounting_study["count"]):
-                        jobs.append((task, robot, self._backend,
-                                     TrialSpec(outcome, trial_seed(ctx.seed, tag, outcome, i), "citr")))
-                        tags.append((f"__mount__/{m}/{gname}", e["name"], e.get("kind") or e["name"]))
+                add(task, robot, f"citr/angles/{c['name']}", success_outcome(task), a["count"], "angle study",
+                    angles, c["name"], None)
         trials, _ = ctx.simulate_achieved(jobs, "citr trials")
-        groups, angles, left_out = {g: [] for g in self.groups}, [], []
-        mounted = {(m, g): [] for m in self._mountings() for g in self.groups}
-        for (task, robot, _b, spec), (g, name, kind), tr in zip(jobs, tags, trials):
+        left_out = []
+        for (task, robot, _b, spec), (where, dest, name, kind), tr in zip(jobs, tags, trials):
             if not tr.success:
-                where = g
-                if g.startswith("__mount__/"):
-                    where = "{2} on a {1}".format(*g.split("/", 2))
-                elif g == "__angles__":
-                    where = "angle study"
                 left_out.append((where, name, robot.plugin_name, spec.seed, tr.meta.get("unachieved", tr.label)))
                 continue
             tr = decimate(tr, (self.sample_rates or {}).get(robot.plugin_name))
-            if g == "__angles__":
-                angles.append((name, tr))
-            elif g.startswith("__mount__/"):
-                _, m, gname = g.split("/", 2)
-                mounted[(m, gname)].append((name, kind, tr))
-            else:
-                groups[g].append((name, kind, tr))
+            dest.append((name, tr) if dest is angles else (name, kind, tr))
         self._mounted = mounted
         return groups, angles, left_out
 
@@ -525,7 +505,7 @@ class CITRPaper(Protocol):
         votes = []
         for (n, _, _), (_, Zi, _) in zip(items, stacks):
             pred = study.invariant_model.predict(citr_mod.invariant(Zi))
-            votes.append(Counter(pred.tolist()).most_common(1)[0][0] == n)
+            votes.append(_majority(pred) == n)
         for ci, c in enumerate(study.classes):
             if not np.isfinite(raw[ci]):
                 continue
@@ -550,7 +530,7 @@ class CITRPaper(Protocol):
         for i in test:
             pred = model.predict(X[i])
             sample_acc.append(float(np.mean(pred == lab[i])))
-            vote.append(Counter(pred.tolist()).most_common(1)[0][0] == lab[i])
+            vote.append(_majority(pred) == lab[i])
             nn = citr_mod.nearest_fingerprint([fps[j] for j in train], [names[j] for j in train], fps[i],
                                               width=self.fingerprint_width)
             nearest.append(nn.label == lab[i])
@@ -583,7 +563,7 @@ class CITRPaper(Protocol):
         vote, nearest = [], []
         for i in d_idx:
             pred = model.predict(citr_mod.invariant(dst["stacks"][i][1]))
-            vote.append(Counter(pred.tolist()).most_common(1)[0][0] == dst["kinds"][i])
+            vote.append(_majority(pred) == dst["kinds"][i])
             nn = citr_mod.nearest_fingerprint([src["fps"][j] for j in s_idx], kinds_s, dst["fps"][i],
                                               width=self.fingerprint_width)
             nearest.append(nn.label == dst["kinds"][i])
@@ -616,6 +596,11 @@ class CITRPaper(Protocol):
             lines.append(f"left out (requested outcome not achieved): {len(self._left_out)} trials, "
                          "see results/left_out.csv")
         return "\n".join(lines)
+
+
+def _majority(pred) -> str:
+    """The most frequent of a trial's per-sample predictions (its vote)."""
+    return Counter(pred.tolist()).most_common(1)[0][0]
 
 
 def _close(fig) -> None:
