@@ -31,7 +31,7 @@ Outcomes
                 near 0 and the robot's moment about S z rises to the limit against the
                 block. onset: the start of the turn (the block is met within ~1 degree).
 
-Signals (1 kHz, t from the start of ``approach``; B = robot base = world, S = skill frame)
+Signals (1 kHz, t from the start of ``approach``; B = robot base (the world on a table), S = skill frame)
     q, dq, tau, tau_ext, pose_B_E, wrench_B: the robot's (see plugins.robots.franka).
     wrench_S (6): wrench_B in S axes. S: origin at the believed keyhole centre on the
     plug face, z along the insertion axis into the lock (= -z of B), x along the blade's

@@ -27,7 +27,7 @@ Outcomes
     lubricated  water/oil on the plate: friction ``lubricated_friction`` instead of the
                 dry value; the peg usually still inserts. onset: first peg-plate contact.
 
-Signals (1 kHz, t from the start of ``press``; B = robot base = world, S = skill frame)
+Signals (1 kHz, t from the start of ``press``; B = robot base (the world on a table), S = skill frame)
     q, dq (7): joint positions (rad) and velocities (rad/s).
     tau (7): measured joint torque, N m = applied torque + sensor bias + white noise
         (robot.torque_bias_std, robot.torque_noise_std).

@@ -95,7 +95,8 @@ Outcomes (``operation: unscrew``; ``unachieved`` where the physics did not do it
     the free hand turning; on MuJoCo the seat force is about 840 N, but its soft friction
     lets the screw creep instead of sticking.
 
-Signals (1 kHz, t from the start of ``insert`` (unscrew: of ``grasp``); B = robot base = world, S = skill frame)
+Signals (1 kHz, t from the start of ``insert`` (unscrew: of ``grasp``); B = robot base (the world
+on a table), S = skill frame)
     q, dq, tau, tau_ext, pose_B_E, wrench_B as in the peg task (see plugins/tasks/peg.py
     and robot.signals). wrench_S (6): wrench_B in S axes (S: origin at the believed hole
     centre on the surface, z along the screw axis into the hole, x towards the hole's
