@@ -49,9 +49,10 @@ Physics model (pybullet)
     The grasp is a rigid fixed constraint between the TCP and the peg (fingers closed on
     it, finger-peg collisions off); from the grasp on the solver runs at least
     ``solver_iterations`` (100) iterations a step: with pybullet's 50 after a grasp the
-    held peg strayed up to 0.061 mm from the grasp pose (outcome blocked, seed 1; 0.036 mm
-    with 100, at 18-32 % more CPU: 1.3-1.4 s a trial become 1.5-1.8 s; benchmarks/
-    bench_speed.py --grasp), a good part of the 0.1 mm clearance. The hole is a static compound of primitive boxes:
+    held peg strayed up to 0.061 mm from the grasp pose (outcome blocked, seed 1), a good
+    part of the 0.1 mm clearance; with 100 0.032 mm (at most 0.036 mm over the five
+    outcomes), at 18-32 % more CPU: 1.3-1.4 s a trial become 1.5-1.8 s (benchmarks/
+    bench_speed.py --grasp). The hole is a static compound of primitive boxes:
     ``n_facets`` boxes whose inner faces form a regular polygon with inscribed radius =
     hole radius (a circular peg touches only the faces, so the clearance is exact), a
     45 degree chamfer ring of tilted boxes (``chamfer`` wide) and a surface ring, plus a

@@ -125,7 +125,8 @@ Physics model (pybullet)
     0.35 mm flank, with 40 the detection sees false drops, with 80 the held screw strays
     up to 0.11 mm from its grasp pose (success_first_turn, seed 1), with 300 at most
     0.045 mm on the three outcomes with a screw, at 77 % more CPU (a success_first_turn
-    trial 10.3 s with 80, 18.2 s with 300; all measured; benchmarks/bench_speed.py --grasp). Friction:
+    trial 10.3 s with 80, 18.2 s with 300; all measured; benchmarks/bench_speed.py
+    --grasp). Friction:
     the screw carries 1.0, the hole and the seat the sampled coefficient (pybullet
     multiplies them). The countersink: in the insert the hand runs
     up to 0.23 mm off the hole axis (the impedance's lag, the same on every engine),
@@ -554,6 +555,11 @@ class _UnscrewSkill(_ScrewSkill):
         self.held_turn.append(self.seg.name == "turn" and self.loose and not self.freed)
 
 
+def _wrist_speed(v) -> str | None:
+    """Rule of a wrist turning speed: in (0, 2.61] rad/s (the Franka's last joint)."""
+    return None if isinstance(v, (int, float)) and 0 < v <= 2.61 else "a number in (0, 2.61] rad/s"
+
+
 class ScrewTask(Task):
     __doc__ = __doc__
 
@@ -607,8 +613,8 @@ class ScrewTask(Task):
         "search_gap": positive,
         "insert_time": positive,
         "load_time": positive,
-        "search_speed": lambda v: None if isinstance(v, (int, float)) and 0 < v <= 2.61 else "a number in (0, 2.61] rad/s",
-        "tighten_speed": lambda v: None if isinstance(v, (int, float)) and 0 < v <= 2.61 else "a number in (0, 2.61] rad/s",
+        "search_speed": _wrist_speed,
+        "tighten_speed": _wrist_speed,
         "speed_ramp": positive,
         "wrist_cw": lambda v: None if isinstance(v, (int, float)) and -3.7 < v < 2.15 else "a number in (-3.7, 2.15) rad",
         "wrist_ccw": lambda v: None if isinstance(v, (int, float)) and -3.7 < v < 2.15 else "a number in (-3.7, 2.15) rad",
@@ -623,8 +629,8 @@ class ScrewTask(Task):
         "solver_iterations": lambda v: None if isinstance(v, int) and not isinstance(v, bool) and v >= 1 else "an integer >= 1",
         "operation": one_of("screw_in", "unscrew"),
         "bolt_turns": in_range(0.5, 3.0),
-        "breakaway_speed": lambda v: None if isinstance(v, (int, float)) and 0 < v <= 2.61 else "a number in (0, 2.61] rad/s",
-        "unscrew_speed": lambda v: None if isinstance(v, (int, float)) and 0 < v <= 2.61 else "a number in (0, 2.61] rad/s",
+        "breakaway_speed": _wrist_speed,
+        "unscrew_speed": _wrist_speed,
         "pull_force": positive,
         "loose_angle": in_range(0.01, 1.0),
         "lift_height": positive,
