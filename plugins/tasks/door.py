@@ -100,7 +100,7 @@ from framework.control import CartesianImpedance, Skill, Target, rollout, skill_
 from framework.errors import ConfigError, UnsupportedError
 from framework.geometry import matrix_to_quat, quat_about_z, quat_mul, quat_to_matrix, rot_error, rot_z
 from framework.interfaces import Backend, Robot, Task
-from framework.params import in_range, non_negative, one_of, optional, positive
+from framework.params import in_range, integer_at_least, non_negative, one_of, optional, positive
 from framework.scene import Box, Cylinder
 from framework.trial import UNACHIEVED, Trial
 from plugins.tasks.motion import optional_point
@@ -434,7 +434,7 @@ class DoorTask(Task):
     param_rules = {
         "mechanism": lambda v: None if v in MECHANISMS or v in CLASSES else
         "an instance (" + ", ".join(MECHANISMS) + ") or a class (" + ", ".join(CLASSES) + ")",
-        "operation": lambda v: None if isinstance(v, int) and not isinstance(v, bool) and v >= 1 else "an integer >= 1",
+        "operation": integer_at_least(1),
         "open_angle": in_range(2 * _DEG, 90 * _DEG),
         "speed": positive,
         "perceived_radius_std": non_negative,

@@ -166,7 +166,7 @@ class PegTask(Task):
         "clearance": positive,
         "hole_depth": positive,
         "chamfer": non_negative,
-        "n_facets": lambda v: None if isinstance(v, int) and not isinstance(v, bool) and v >= 8 else "an integer >= 8",
+        "n_facets": integer_at_least(8),
         "hole_position": optional_point(),
         "hole_offset_std": non_negative,
         "hole_offset_max": non_negative,

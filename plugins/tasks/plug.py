@@ -151,7 +151,7 @@ import numpy as np
 from framework.control import CartesianImpedance, Skill, Target, reach, rollout, skill_meta, trial_signals
 from framework.geometry import Q_DOWN, matrix_to_quat, min_jerk, quat_to_matrix
 from framework.interfaces import Backend, Robot, Task
-from framework.params import in_range, non_negative, one_of, positive
+from framework.params import in_range, integer_at_least, non_negative, one_of, positive
 from framework.trial import UNACHIEVED, Trial
 from plugins.tasks.motion import SKILL_RULES, check_friction_spread, optional_point, sample_friction, sample_offset
 
@@ -322,8 +322,7 @@ class PlugTask(Task):
         "tug_time": positive,
         "check_time": positive,
         "timing_jitter": in_range(0.0, 0.3),
-        "solver_iterations": lambda v: None if isinstance(v, int) and not isinstance(v, bool) and v >= 1
-        else "an integer >= 1",
+        "solver_iterations": integer_at_least(1),
     }
 
     def __init__(self, connector: str = "rj45", socket_position: tuple | None = None,

@@ -191,7 +191,7 @@ from framework.control import CartesianImpedance, Skill, Target, reach, rollout,
 from framework.errors import ConfigError
 from framework.geometry import Q_DOWN, min_jerk, quat_about_z, quat_mul, quat_to_matrix
 from framework.interfaces import Backend, Robot, Task
-from framework.params import in_range, non_negative, one_of, positive
+from framework.params import in_range, integer_at_least, non_negative, one_of, positive
 from framework.trial import UNACHIEVED, Trial
 from plugins.tasks import thread
 from plugins.tasks.motion import SKILL_RULES, check_friction_spread, optional_point, sample_friction, sample_offset
@@ -603,7 +603,7 @@ class ScrewTask(Task):
         "tooth_width": positive,
         "engaged_turns": positive,
         "grasp_offset": non_negative,
-        "n_segments": lambda v: None if isinstance(v, int) and not isinstance(v, bool) and v >= 12 else "an integer >= 12",
+        "n_segments": integer_at_least(12),
         "hole_position": optional_point(),
         "hole_offset_std": non_negative,
         "hole_offset_max": non_negative,
@@ -626,7 +626,7 @@ class ScrewTask(Task):
         "detect_force": positive,
         "detect_drop": in_range(0.1, 0.9),
         "timing_jitter": in_range(0.0, 0.3),
-        "solver_iterations": lambda v: None if isinstance(v, int) and not isinstance(v, bool) and v >= 1 else "an integer >= 1",
+        "solver_iterations": integer_at_least(1),
         "operation": one_of("screw_in", "unscrew"),
         "bolt_turns": in_range(0.5, 3.0),
         "breakaway_speed": _wrist_speed,
