@@ -105,7 +105,7 @@ class _PegSkill(PlannedSkill):
         self.ex, self.ez = R_BS[:, 0].copy(), R_BS[:, 2].copy()
         self.start = start[:3]
         self.onset = None
-        self._target, self._P = Target(self.start, Q_DOWN), None  # one Target, its position set per cycle
+        self._target = Target(self.start, Q_DOWN)  # one Target, its position set per cycle
 
     def setpoints(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(x_s, z_s) of the tip in S, m, at the times t (s, >= 0; array)."""

@@ -148,7 +148,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from framework.control import CartesianImpedance, Skill, Target, reach, rollout, skill_meta, trial_signals
+from framework.control import CartesianImpedance, PlannedSkill, Target, reach, rollout, skill_meta, trial_signals
 from framework.geometry import Q_DOWN, matrix_to_quat, min_jerk, quat_to_matrix
 from framework.interfaces import Backend, Robot, Task
 from framework.params import in_range, integer_at_least, non_negative, one_of, positive
@@ -189,7 +189,7 @@ def _optional_non_negative(v):
     return None if v is None or non_negative(v) is None else "null (the connector's default) or a number >= 0"
 
 
-class _PlugSkill(Skill):
+class _PlugSkill(PlannedSkill):
     """Approach, insert, hold, tug, check: the set-point of the plug tip's depth along S
     z (precomputed in ``prepare``). Every cycle the latch spring acts on the latch's
     simulated joint state; after every step the tip depth and the latch lift are read."""
@@ -211,7 +211,6 @@ class _PlugSkill(Skill):
         self.start = start[:3]
         self.onset = None
         self.depths, self.lifts = [], []
-        self._P = None
         self._target = Target(self.start.copy(), Q_DOWN)
         self._force = np.zeros(1)
         self.spring = task.spring
@@ -247,9 +246,6 @@ class _PlugSkill(Skill):
         P[run] = self.p_tcp0 + self.setpoints(t[run])[:, None] * self.ez
         return P
 
-    def prepare(self, t):
-        self._P = None if t is None else self.positions(t)
-
     def command(self, k, t, state):
         if self.latch is not None:
             pre, rate = self.spring
@@ -257,8 +253,7 @@ class _PlugSkill(Skill):
             sgn = self.sign
             self._force[0] = -sgn * (pre + rate * sgn * jp[0]) - self.task.latch_damping * jv[0]
             self.latch.apply(self._force)
-        self._target.position = self.positions(np.array([t]))[0] if self._P is None else self._P[k]
-        return self._target
+        return super().command(k, t, state)
 
     def observe(self, k, t):
         if t < 0:

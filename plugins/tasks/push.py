@@ -183,7 +183,6 @@ class _PushSkill(PlannedSkill):
         # E for the lowest point at S: the centre tool_radius back along -z_S, E tool_offset back along z_E
         self.p0 = S[:3] - task.tool_radius * self.ez - task.tool_offset * R_BE[:, 2]
         self._target = Target(self.p0 - task.start_gap * self.ez, matrix_to_quat(R_BE))
-        self._P = None
         # the press window of the surface force statistics (s)
         self.window = (Ta + (0.5 if Tp >= 1.0 else 0.0), Ta + Tp)
         self.onset = None  # the first tool-cap contact (s)
