@@ -507,7 +507,9 @@ class FeatureSeq:
     """A feature sequence aligned with time: ``values`` (N, f) at times ``t`` (N,).
 
     ``quaternions`` lists the first column of each 4-column (x, y, z, w) quaternion
-    block, so detectors can treat orientation on the rotation group.
+    block, so detectors can treat orientation on the rotation group. ``sample_labels``
+    (N,) integers, where the trial had them (``Trial.sample_labels``), give each row's
+    class (an index of ``meta['classes']``): what a SampleClassifier is fitted on.
     """
 
     t: np.ndarray
@@ -517,12 +519,16 @@ class FeatureSeq:
     label: str | None = None
     onset: float | None = None
     meta: dict = field(default_factory=dict)
+    sample_labels: np.ndarray | None = None
 
     def __post_init__(self):
         if self.values.ndim != 2 or self.values.shape != (self.t.shape[0], len(self.columns)):
             raise ValueError(
                 f"FeatureSeq values must be (N={self.t.shape[0]}, f={len(self.columns)}), got {self.values.shape}"
             )
+        if self.sample_labels is not None and np.shape(self.sample_labels) != self.t.shape:
+            raise ValueError(f"FeatureSeq sample_labels must be (N={self.t.shape[0]},), "
+                             f"got {np.shape(self.sample_labels)}")
 
     def __len__(self):
         return int(self.t.shape[0])
@@ -666,6 +672,126 @@ class Monitor:
             self._run = np.zeros(s.shape[0], dtype=np.int64)
         self._run = np.where(exceed, self._run + 1, 0)
         fire = bool((self._run >= self._len).any())
+        if fire:
+            self.alarms.append(float(t))
+        return fire
+
+
+class SampleClassifier(Detector):
+    """A per-sample classifier: every row of a FeatureSeq gets a class, an index of
+    ``classes_`` (class 0 the rest class: no event, e.g. "no force"). It is a Detector
+    (same registry, config group ``detector``, conformance checks and streaming step):
+    its one score channel is the probability that a sample is *not* of the rest class,
+    and its alarm is "the decided class is not the rest class".
+
+    Subclasses implement ``fit(features, labels=None)`` from the rows' ``sample_labels``
+    (``labels``, the trials' outcomes, are ignored; ``training_rows`` gathers the rows
+    and refuses sequences without labels), setting ``classes_``, and
+    ``_proba_rows(t, X)`` (N, C) class probabilities; ``_decide_rows(t, X)`` (N,) the
+    class of each row on its own (default: the most probable). ``vote`` (None or
+    (length, needed)) is an optional filter on the decided classes: the output is the
+    class that holds at least ``needed`` of the last ``length`` decisions, else the rest
+    class. ``predict`` applies it in batch and the monitor's ``classify`` sample by
+    sample, with the same result; each trial starts with an empty buffer.
+    """
+
+    supervised: ClassVar[bool] = True
+    #: marks a per-sample classifier among the detectors (protocols and checks ask it)
+    per_sample: ClassVar[bool] = True
+    vote: tuple[int, int] | None = None
+
+    @abstractmethod
+    def _proba_rows(self, t: np.ndarray, X: np.ndarray) -> np.ndarray:
+        ...
+
+    def _decide_rows(self, t: np.ndarray, X: np.ndarray) -> np.ndarray:
+        return np.argmax(self._proba_rows(t, X), axis=1)
+
+    @staticmethod
+    def training_rows(features: Sequence[FeatureSeq], who: str) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+        """(X (N, f), y (N,) int, class names) of every row of ``features``; ConfigError
+        where a sequence has no ``sample_labels`` or no ``meta['classes']``, or where the
+        sequences disagree on their classes."""
+        if not features:
+            raise ConfigError(f"{who}: no training sequences")
+        classes = None
+        for i, x in enumerate(features):
+            if x.sample_labels is None or "classes" not in x.meta:
+                raise ConfigError(f"{who} is a per-sample classifier: training sequence {i} has no per-sample "
+                                  f"labels (use a task whose trials label their samples, e.g. task=leadthrough)")
+            c = tuple(x.meta["classes"])
+            if classes is not None and c != classes:
+                raise ConfigError(f"{who}: training sequences disagree on their classes ({classes} vs {c})")
+            classes = c
+        X = np.concatenate([np.asarray(x.values, float) for x in features])
+        check_finite(X, "training rows")
+        y = np.concatenate([np.asarray(x.sample_labels, np.int64) for x in features])
+        return X, y, classes
+
+    def _score_rows(self, t, X):
+        return 1.0 - self._proba_rows(t, X)[:, :1]
+
+    @property
+    def threshold(self) -> float:
+        return 0.5
+
+    def predict(self, x: FeatureSeq) -> np.ndarray:
+        """(N,) class of each row (indices of ``classes_``), the vote applied."""
+        self.check_fitted()
+        check_finite(x.values, "feature sequence")
+        return vote_filter(self._decide_rows(np.asarray(x.t, float), np.asarray(x.values, float)), self.vote)
+
+    def alarm(self, x: FeatureSeq) -> np.ndarray:
+        return self.predict(x) != 0
+
+    def monitor(self) -> "ClassifierMonitor":
+        self.check_fitted()
+        return ClassifierMonitor(self)
+
+
+def vote_filter(decided: np.ndarray, vote: tuple[int, int] | None) -> np.ndarray:
+    """The classes of ``decided`` (N,) after the vote of a SampleClassifier: at sample
+    i the class held by at least ``needed`` of decisions i-length+1..i (fewer at the
+    start), else 0; None: unchanged."""
+    decided = np.asarray(decided, np.int64)
+    if vote is None:
+        return decided
+    length, needed = vote
+    n, C = len(decided), int(decided.max(initial=0)) + 1
+    onehot = np.zeros((n + 1, C), np.int64)
+    onehot[np.arange(1, n + 1), decided] = 1
+    csum = np.cumsum(onehot, axis=0)
+    lo = np.maximum(np.arange(1, n + 1) - length, 0)
+    counts = csum[1:] - csum[lo]
+    best = np.argmax(counts, axis=1)
+    return np.where(counts[np.arange(n), best] >= needed, best, 0)
+
+
+class ClassifierMonitor(Monitor):
+    """Online use of a fitted SampleClassifier: ``classify(t, x_t)`` once per sample
+    returns the class (after the vote) that ``predict`` gives on the same samples;
+    ``update(t, x_t)`` returns whether it is not the rest class."""
+
+    def reset(self) -> None:
+        super().reset()
+        self._buf: list[int] = []
+
+    def classify(self, t: float, x_t: Any) -> int:
+        x = np.asarray(x_t, dtype=float)
+        if not np.isfinite(x).all() or not np.isfinite(t):
+            raise InvalidInput(f"invalid input at t={t}: sample contains NaN or inf")
+        c = int(self.detector._decide_rows(np.array([t], float), x[None, :])[0])
+        vote = self.detector.vote
+        if vote is None:
+            return c
+        self._buf.append(c)
+        if len(self._buf) > vote[0]:
+            del self._buf[0]
+        best = max(set(self._buf), key=lambda k: (self._buf.count(k), -k))
+        return best if self._buf.count(best) >= vote[1] else 0
+
+    def update(self, t: float, x_t: Any) -> bool:
+        fire = self.classify(t, x_t) != 0
         if fire:
             self.alarms.append(float(t))
         return fire

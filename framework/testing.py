@@ -31,14 +31,15 @@ from typing import Any, Callable, Iterator, Sequence
 import numpy as np
 
 from framework.errors import ConfigError, InvalidInput
-from framework.interfaces import Backend, Dataset, Detector, Feature, FeatureSeq, FeatureVec, Protocol, Robot, Task
+from framework.interfaces import (Backend, Dataset, Detector, Feature, FeatureSeq, FeatureVec, Protocol, Robot,
+                                  SampleClassifier, Task)
 from framework.params import clone
 from framework.trial import Trial
 
 __all__ = [
     "checks", "parametrize_with_checks", "kind_of", "check_detector", "check_feature", "check_robot",
     "check_backend", "check_task", "check_backends_agree", "synthetic_sequences", "angle_force_sequences",
-    "synthetic_trials", "detector_data",
+    "synthetic_trials", "detector_data", "labelled_sequences",
 ]
 
 #: skill-frame columns: position (m), quaternion (x, y, z, w), force (N), torque (N m)
@@ -102,6 +103,35 @@ def angle_force_sequences(n: int, seed: int = 0, anomaly: bool = False,
     return out
 
 
+#: classes of ``labelled_sequences``: the rest class first
+LABELLED_CLASSES = ("none", "up", "down")
+
+
+def labelled_sequences(n: int, seed: int = 0, events: bool = True, length: int = 300) -> list[FeatureSeq]:
+    """Toy per-sample labelled sequences for SampleClassifiers: 4 noisy columns at
+    100 Hz; with ``events`` two or three stretches where column 0 steps up (class 1,
+    ``up``) or down (class 2, ``down``) by 8 noise deviations and column 1 follows at
+    half that, each row labelled (``sample_labels``, ``meta['classes']``)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        t = np.arange(length) * 0.01
+        values = rng.normal(0.0, 1.0, (length, 4))
+        lab = np.zeros(length, np.int64)
+        if events:
+            for _ in range(int(rng.integers(2, 4))):
+                a = int(rng.integers(0, length - 40))
+                b = a + int(rng.integers(20, 40))
+                c = int(rng.integers(1, 3))
+                lab[a:b] = c
+        sign = np.where(lab == 1, 1.0, np.where(lab == 2, -1.0, 0.0))
+        values[:, 0] += 8.0 * sign
+        values[:, 1] += 4.0 * sign
+        out.append(FeatureSeq(t=t, values=values, columns=("a", "b", "c", "d"), label="success",
+                              meta={"seed": seed * 1000 + i, "classes": list(LABELLED_CLASSES)}, sample_labels=lab))
+    return out
+
+
 def synthetic_trials(n: int, seed: int = 0, rate: float = 200.0, radius: float = 0.7) -> list[Trial]:
     """Trials whose end effector moves on a circle of ``radius`` m about a vertical axis
     through 40 deg in 4 s (``pose_B_E``, base frame), pushing 4-24 N along the tangent and
@@ -132,8 +162,9 @@ DATA = (
 
 
 def _labels(detector, train):
-    """(train, labels): a supervised detector also gets failed sequences of the same kind."""
-    if not detector.supervised:
+    """(train, labels): a supervised detector also gets failed sequences of the same kind
+    (a per-sample classifier: its rows' labels, in the sequences)."""
+    if not detector.supervised or getattr(detector, "per_sample", False):
         return list(train), None
     if len({s.label for s in train}) < 2:
         family = angle_force_sequences if train[0].columns == ANGLE_FORCE_COLUMNS else synthetic_sequences
@@ -145,7 +176,9 @@ def detector_data(detector: Detector):
     """(train, nominal, anomalous) of the first synthetic family (``DATA``) the detector
     fits without refusing its columns (ConfigError, InvalidInput)."""
     refused = []
-    for make in DATA:
+    families = ((lambda: (labelled_sequences(8, seed=1), labelled_sequences(3, seed=2, events=False),
+                          labelled_sequences(3, seed=3)),) if getattr(detector, "per_sample", False) else DATA)
+    for make in families:
         train, nominal, anomalous = make()
         try:
             clone(detector).fit(*_labels(detector, train))
@@ -324,12 +357,55 @@ def _detector_checks(detector: Detector, fit: _Fit) -> Iterator[tuple[str, Check
         yield f"check_{fn.__name__}", fn
 
 
+def _classifier_checks(clf: SampleClassifier, fit: _Fit) -> Iterator[tuple[str, Check]]:
+    name = _name(clf)
+
+    def predict_gives_classes():
+        fitted = fit.fitted()
+        assert len(fitted.classes_) >= 2, f"{name}: classes_ must name the classes (the rest class first)"
+        for s in fit.data[1] + fit.data[2]:
+            p = fitted.predict(s)
+            assert p.shape == (len(s),) and p.dtype.kind in "iu", f"{name}: predict must give (N,) integers"
+            assert p.min() >= 0 and p.max() < len(fitted.classes_), f"{name}: predict must index classes_"
+
+    def predict_beats_chance():
+        fitted = fit.fitted()
+        seqs = [s for s in fit.data[2] if s.sample_labels is not None]
+        y = np.concatenate([s.sample_labels for s in seqs])
+        p = np.concatenate([fitted.predict(s) for s in seqs])
+        events = y != 0
+        assert events.any() and np.mean(p[events] == y[events]) > 0.5, \
+            f"{name}: must classify most event samples right ({np.mean(p[events] == y[events]):.2f})"
+
+    def classify_matches_predict():
+        fitted = fit.fitted()
+        for s in fit.data[1] + fit.data[2]:
+            mon = fitted.monitor()
+            stream = np.array([mon.classify(t, x) for t, x in zip(s.t, s.values)])
+            batch = fitted.predict(s)
+            assert np.array_equal(batch, stream), \
+                f"{name}: streamed classes differ from predict at samples {np.flatnonzero(batch != stream)[:5]}"
+
+    def unlabelled_training_is_refused():
+        plain = [FeatureSeq(s.t, s.values, s.columns, meta=dict(s.meta)) for s in fit.data[0]]
+        try:
+            clone(clf).fit(plain)
+        except ConfigError:
+            return
+        raise AssertionError(f"{name}: fit on sequences without sample_labels must raise ConfigError")
+
+    for fn in (predict_gives_classes, predict_beats_chance, classify_matches_predict, unlabelled_training_is_refused):
+        yield f"check_{fn.__name__}", fn
+
+
 def _detector(detector, train=None, nominal=None, anomalous=None) -> Iterator[tuple[str, Check]]:
     yield "check_init_stores_params", lambda: check_init_stores_params(detector)
     yield "check_params_validate", lambda: clone(detector).validate()
     given = None if train is None else (list(train), list(nominal or []), list(anomalous or []))
     fit = _Fit(detector, *(given or (None, None, None)))
     yield from _detector_checks(detector, fit)
+    if isinstance(detector, SampleClassifier):
+        yield from _classifier_checks(detector, fit)
 
 
 # ---------------------------------------------------------------------------------------

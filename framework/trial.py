@@ -3,8 +3,11 @@
 A trial is an immutable value: time stamps ``t`` (N,) in seconds from the start of the
 skill, ``signals`` mapping a frame-carrying name (``q``, ``tau_ext``, ``pose_B_E``,
 ``wrench_S`` ...) to an (N, d) float array in SI units, the outcome ``label``, the
-anomaly ``onset`` in seconds (None for nominal trials or when unknown) and ``meta``
-(robot, task, seed, rate, phases, ...; JSON-serialisable).
+anomaly ``onset`` in seconds (None for nominal trials or when unknown), ``meta``
+(robot, task, seed, rate, phases, ...; JSON-serialisable) and, for tasks whose every
+sample has a class of its own (a push and its direction while leading a robot through),
+``sample_labels`` (N,) integers indexing ``meta['classes']`` (class 0 the rest class:
+no event).
 
 Trials are saved one file per trial as ``.npz`` (numpy's open zip-of-.npy format): every
 array keeps its dtype and bits, and the label, onset and meta travel as a JSON string,
@@ -66,6 +69,8 @@ class Trial:
     label: str
     onset: float | None = None
     meta: Mapping[str, Any] = field(default_factory=dict)
+    #: (N,) int64 class of each sample (an index of ``meta['classes']``), or None
+    sample_labels: np.ndarray | None = None
 
     def __post_init__(self):
         t = np.asarray(self.t, dtype=float)
@@ -86,10 +91,20 @@ class Trial:
         object.__setattr__(self, "t", _frozen(t))
         object.__setattr__(self, "signals", MappingProxyType(sig))
         object.__setattr__(self, "label", str(self.label))
+        if self.sample_labels is not None:
+            lab = np.asarray(self.sample_labels)
+            if lab.shape != t.shape or (lab.size and (lab.dtype.kind not in "iu" or lab.min() < 0)):
+                raise ValueError(f"Trial.sample_labels must be (N={t.shape[0]},) non-negative integers, "
+                                 f"got shape {lab.shape} of {lab.dtype}")
+            object.__setattr__(self, "sample_labels", _frozen(lab.astype(np.int64)))
         if self.onset is not None:
             object.__setattr__(self, "onset", float(self.onset))
         # round-trip through JSON so meta is plain data and comparable after load
         object.__setattr__(self, "meta", MappingProxyType(json.loads(json.dumps(dict(self.meta)))))
+        if self.sample_labels is not None:
+            classes = self.meta.get("classes")
+            if not isinstance(classes, list) or (self.sample_labels.size and self.sample_labels.max() >= len(classes)):
+                raise ValueError("a Trial with sample_labels needs meta['classes'] naming every class they index")
 
     # -- convenience -------------------------------------------------------------------
     @property
@@ -114,6 +129,8 @@ class Trial:
             and _same_float(self.onset, other.onset)
             and dict(self.meta) == dict(other.meta)
             and np.array_equal(self.t, other.t)
+            and (self.sample_labels is None) == (other.sample_labels is None)
+            and (self.sample_labels is None or np.array_equal(self.sample_labels, other.sample_labels))
             and set(self.signals) == set(other.signals)
             and all(
                 self.signals[k].dtype == other.signals[k].dtype
@@ -125,7 +142,7 @@ class Trial:
     __hash__ = None  # mutable-looking containers inside: not hashable
 
     def __reduce__(self):  # mapping proxies do not pickle; rebuild from plain dicts
-        return (Trial, (self.t, dict(self.signals), self.label, self.onset, dict(self.meta)))
+        return (Trial, (self.t, dict(self.signals), self.label, self.onset, dict(self.meta), self.sample_labels))
 
     def __repr__(self) -> str:
         sig = ", ".join(f"{k}{tuple(v.shape)}" for k, v in self.signals.items())
@@ -146,6 +163,8 @@ class Trial:
         arrays = {"t": self.t, "__header__": np.frombuffer(json.dumps(header).encode(), np.uint8)}
         for i, name in enumerate(self.signals):
             arrays[f"s{i}"] = self.signals[name]
+        if self.sample_labels is not None:
+            arrays["sample_labels"] = self.sample_labels
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
         try:
             with os.fdopen(fd, "wb") as fh:
@@ -167,6 +186,7 @@ class Trial:
                     raise ValueError(f"unknown trial format {header.get('format')!r}")
                 signals = {name: z[f"s{i}"] for i, name in enumerate(header["signals"])}
                 return cls(
+                    sample_labels=z["sample_labels"] if "sample_labels" in z.files else None,
                     t=z["t"],
                     signals=signals,
                     label=header["label"],

@@ -39,7 +39,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from framework.control.kernel import impedance_torque, shift_point
+from framework.control.kernel import act, impedance_torque, shift_point
 from framework.geometry import quat_to_matrix
 
 
@@ -135,6 +135,17 @@ class CartesianImpedance:
                               np.zeros(3) if self.offset is None else self.offset, self.K, self.D,
                               [self.kn, self.dn, self._e_max], self._axis, [self._m_max, self._dt], self.tau_max))
         return cfg.astype(float), self._int
+
+    def fused_control(self, S, cfg, integ):
+        """The fused cycle's ``control(k, state, target, tau, ROWS)`` on the state array
+        ``S`` (framework.control.rollout): ``kernel.act`` into ``tau`` and row k."""
+        zero6, q_null = self._zero6, self.q_null
+
+        def control(k, state, target, tau, ROWS):
+            v, posture = target.velocity, target.posture
+            self.saturated = act(k, S, cfg, integ, target.position, target.orientation, zero6 if v is None else v,
+                                 v is not None, q_null if posture is None else posture, tau, ROWS)
+        return control
 
     def read(self, inputs) -> ControlState:
         """ControlState at the control point from the Sim's ``control_inputs()`` tuple

@@ -251,3 +251,23 @@ def act(k, S, cfg, integ, p_des, q_des, v_ff, use_vff, posture, tau, ROWS):
                                  e_max, axis, m_max, integ, dt, tau)
     record_row(k, q, dq, tau, pose, J, ROWS)
     return saturated
+
+
+# -- the joint-space servo (framework.control.servo) ----------------------------------------
+@njit(cache=True)
+def servo_torque(q, dq, b, q_des, dq_des, kp, kd, tau_max, tau):
+    """The joint servo of one cycle into ``tau`` (dof,) N m: kp (q_des - q) +
+    kd (dq_des - dq) + b, clipped to ``tau_max``."""
+    for c in range(q.shape[0]):
+        t = kp[c] * (q_des[c] - q[c]) + kd[c] * (dq_des[c] - dq[c]) + b[c]
+        tau[c] = min(max(t, -tau_max[c]), tau_max[c])
+
+
+@njit(cache=True)
+def act_servo(k, S, gains, q_des, dq_des, tau, ROWS):
+    """The joint servo on the state ``S`` (``measure``; ``gains`` rows kp, kd, tau_max)
+    into ``tau`` and row ``k`` of ``ROWS``."""
+    n = tau.shape[0]
+    q, dq, pose, J, b = state_views(S, n)[:5]
+    servo_torque(q, dq, b, q_des, dq_des, gains[0], gains[1], gains[2], tau)
+    record_row(k, q, dq, tau, pose, J, ROWS)

@@ -35,7 +35,7 @@ from typing import Sequence
 import numpy as np
 
 from framework.control.impedance import CartesianImpedance, ControlState, Target
-from framework.control.kernel import act, measure, measure_at, record_row, row_width, state_size, state_views
+from framework.control.kernel import measure, measure_at, record_row, row_width, state_size, state_views
 from framework.errors import SimulationDiverged, UnsupportedError
 from framework.interfaces import Recording
 from framework.geometry import quat_conj, quat_mul, quat_to_matrix
@@ -128,7 +128,9 @@ def standstill_cycles(robot, dt: float, settle_time: float) -> tuple[int, int]:
 
 def rollout(sim, robot, controller: CartesianImpedance, skill: Skill, *, settle_time: float,
             duration: float | None = None) -> Recording:
-    """Run ``skill`` on ``sim`` (holding ``robot``) under ``controller``: a standstill of
+    """Run ``skill`` on ``sim`` (holding ``robot``) under ``controller`` (the
+    CartesianImpedance, whose skills return Targets, or the JointServo of
+    framework.control.servo, whose skills return JointTargets): a standstill of
     ``settle_time`` + ``robot.calibration_time`` s, then at most ``duration`` s of skill
     (None: until ``skill.command`` returns None). The Recording's ``record`` slice starts
     at t = 0; its arrays end with the last cycle run."""
@@ -187,7 +189,7 @@ def _fused(sim, controller: CartesianImpedance):
     S = np.zeros(state_size(dof))
     state = ControlState(*state_views(S, dof)[:5])
     cfg, integ = controller.packed()
-    zero6, q_null, io = np.zeros(6), controller.q_null, sim.control_state
+    io = sim.control_state
 
     def sense():
         q, dq, chain, pose = io()
@@ -196,12 +198,7 @@ def _fused(sim, controller: CartesianImpedance):
         else:
             measure_at(q, dq, chain.fb, chain.ib, cfg, S, pose[0], pose[1])
         return state
-
-    def control(k, state, target, tau, ROWS):
-        v, posture = target.velocity, target.posture
-        controller.saturated = act(k, S, cfg, integ, target.position, target.orientation, zero6 if v is None else v,
-                                   v is not None, q_null if posture is None else posture, tau, ROWS)
-    return sense, control
+    return sense, controller.fused_control(S, cfg, integ)
 
 
 def _plain(sim, controller: CartesianImpedance):

@@ -47,6 +47,11 @@ class TX90(Robot):
         calibration_time: unloaded standstill before a skill, s.
         stream_rate: rate of the streamed signals, Hz (Softbot paper: 25 Hz); must divide
             the 250 Hz control rate.
+        servo_bandwidth, servo_damping_ratio: the joint position servo
+            (framework.control.servo.JointServo) that tasks commanding joint positions run
+            (``leadthrough``): natural frequency (Hz) and damping ratio of every joint.
+            An estimate: 20 Hz gives about 0.8 mm of give under 20 N at the flange;
+            the CS8's servo gains are not published.
 
     Signals (at stream_rate; key ``__t__`` gives their times from the record start, s):
     q, dq (6), tau (6, motor torque = applied + noise, N m), pose_B_E (flange pose in B)
@@ -74,12 +79,13 @@ class TX90(Robot):
     #: m in B: reachable with the flange pointing down
     work_point: ClassVar[tuple[float, float, float]] = (0.6, 0.0, 0.3)
 
-    param_rules = {"torque_noise_rel": non_negative, **IMPEDANCE_RULES, "stream_rate": positive}
+    param_rules = {"torque_noise_rel": non_negative, **IMPEDANCE_RULES, "stream_rate": positive,
+                   "servo_bandwidth": positive, "servo_damping_ratio": positive}
 
     def __init__(self, torque_noise_rel: float = 0.003, model_error: float = 0.05,
                  cart_stiffness_trans: float = 10000.0, cart_stiffness_rot: float = 1000.0,
                  cart_damping_ratio: float = 1.0, nullspace_stiffness: float = 20.0, calibration_time: float = 0.2,
-                 stream_rate: float = 25.0):
+                 stream_rate: float = 25.0, servo_bandwidth: float = 20.0, servo_damping_ratio: float = 1.0):
         self._store_params(locals())
 
     def _validate_extra(self) -> None:
