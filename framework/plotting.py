@@ -1,6 +1,8 @@
 """Figures that are part of a result: the confusion matrix (of every protocol), TPEM's hose,
 a labelled heat map of rows over time (e.g. CITR's task fingerprints) and panels of
-overlaid histograms (e.g. CITR's per-class accuracies over rotations, the paper's Fig. 7)."""
+overlaid histograms (e.g. CITR's per-class accuracies over rotations, the paper's Fig. 7)
+and panels of line plots (training curves, ROC curves, signals over time: Softbot's
+Fig. 6 to 8)."""
 from __future__ import annotations
 
 from typing import Sequence
@@ -169,6 +171,42 @@ def hose_figure(detector, examples: Sequence, k: float | None = None, title: str
     axes[0][0].legend(fontsize=6, loc="best")
     for ax in axes[-1]:
         ax.set_xlabel("time in skill (s)", fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def lines_figure(panels: dict, title: str = "", ncols: int = 3, panel_size: tuple[float, float] = (4.0, 2.8)):
+    """Panels of line plots: ``panels`` maps a panel title to {``series``: {name: (x, y)},
+    ``xlabel``, ``ylabel`` (with units), optional ``step`` (draw as steps, e.g. classes
+    over time), ``ylim``, ``yticks`` ((positions, labels))}; returns the figure. Training
+    curves, ROC curves and signals over time are all drawn by this."""
+    names = list(panels)
+    if not names:
+        raise ValueError("lines_figure: no panels")
+    ncols = max(1, min(ncols, len(names)))
+    nrows = int(np.ceil(len(names) / ncols))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(panel_size[0] * ncols, panel_size[1] * nrows + 0.6),
+                             squeeze=False)
+    for i, name in enumerate(names):
+        ax, spec = axes[i // ncols][i % ncols], panels[name]
+        for series, (x, y) in spec["series"].items():
+            if spec.get("step"):
+                ax.step(np.asarray(x), np.asarray(y), where="post", label=series, lw=1)
+            else:
+                ax.plot(np.asarray(x), np.asarray(y), label=series, lw=1)
+        ax.set_title(str(name), fontsize=9)
+        ax.set_xlabel(spec.get("xlabel", ""), fontsize=8)
+        ax.set_ylabel(spec.get("ylabel", ""), fontsize=8)
+        if spec.get("ylim") is not None:
+            ax.set_ylim(*spec["ylim"])
+        if spec.get("yticks") is not None:
+            ax.set_yticks(*spec["yticks"], fontsize=6)
+        ax.tick_params(labelsize=7)
+        if len(spec["series"]) > 1:
+            ax.legend(fontsize=6)
+    for i in range(len(names), nrows * ncols):
+        axes[i // ncols][i % ncols].axis("off")
     fig.suptitle(title)
     fig.tight_layout()
     return fig
