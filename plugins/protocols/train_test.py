@@ -46,6 +46,9 @@ class TrainTest(Protocol):
 
     def check(self, ctx) -> None:
         self._feature, self._detector = ctx.build("feature"), ctx.build("detector")
+        if getattr(self._detector, "per_sample", False):
+            raise ConfigError(f"detector {self._detector.plugin_name!r} is a per-sample classifier; train_test judges "
+                              f"whole trials (use its paper's protocol, e.g. experiment=softbot_paper)")
         if self.test_robot and ctx.selected("dataset"):
             raise ConfigError("protocol.test_robot applies to simulated trials; a dataset's trials have their robot")
         source = DatasetTrials(ctx, self) if ctx.selected("dataset") else SimulatedTrials(ctx, self)

@@ -1,0 +1,305 @@
+"""Online lead-through of the Softbot paper (Sec. IV-B/C): a person pushes the flange of
+a rigid servo arm, the trained classifier reads the push from the stream of the robot's
+own signals (no force sensor), and the robot moves along the pushed direction.
+
+Each streamed sample (the robot's stream rate, 25 Hz on the TX90) inside the control
+loop (``framework.control.rollout`` under the ``JointServo``):
+
+1. the sample the robot's controller reports: its ``signals`` (motor torques with
+   friction and noise, joint angles, flange pose and speed) of this cycle, and the
+   ``settled`` flag (the command at rest, the joints stopped: ``leadthrough.settled``);
+2. the feature's streaming step (``softbot_window``: the 11-step window, restarted on a
+   gap) and the classifier's monitor (both nets and the heuristics): a class, "no force"
+   or one of the ten flange-frame directions (``leadthrough.CLASSES``);
+3. the lead-through law: while the class is a direction d, the flange's set-point moves
+   at ``speed`` (m/s) along d turned into B by the flange's orientation now, its
+   orientation held, reaching that speed within ``accel`` (m/s^2); otherwise it comes to
+   rest at the same deceleration. The joint set-point follows by resolved rates on the
+   model (damped least squares). A step that would take a joint within ``margin`` of its
+   limit or the flange out of the ``workspace`` box is refused: the robot holds (its
+   velocity set to zero at once) and the refusal is recorded with the reason.
+
+The simulated operator (``Operator``) pushes toward a goal position: at each sample it
+looks at where the flange was ``reaction`` s ago, and when the goal is farther than
+``tolerance`` it pushes, with ``force`` N ramped over ``rise`` s, the button of the
+direction closest to the goal (the ten directions of the flange frame); it releases
+once the observed remaining distance along that direction is below half the tolerance
+or the direction no longer points at the goal (cosine below 0.5), then waits ``pause`` s
+before the next push. It is a model of a person, not of the paper's participants.
+
+Sample tasks (the paper's Sec. IV-C): ``lead_to_points`` (lead to each goal in turn:
+the final distance, the time taken, the refusals) and ``play_back`` (the poses recorded
+at the end of each lead, visited in a given order by joint moves of the servo without
+the classifier: the distance of each arrival from its recorded pose).
+
+Units: SI (m, s, N, rad). Frames: B robot base, E flange (``ee``).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from framework.control import JointServo, JointTarget, Skill, rollout, standstill_cycles
+from framework.errors import ConfigError
+from framework.geometry import min_jerk, quat_to_matrix
+from framework.interfaces import Recording
+from framework.trial import Trial
+from plugins.tasks.leadthrough import CLASSES, DIRECTIONS, SETTLED_SPEED
+
+
+@dataclass
+class Operator:
+    """A simulated person leading the flange to a goal by pushing it (module docstring)."""
+
+    force: float = 25.0  # N, the push's plateau
+    rise: float = 0.15  # s, ramp up and down
+    tolerance: float = 0.01  # m, close enough
+    reaction: float = 0.25  # s, how old the position the operator acts on is
+    pause: float = 0.4  # s, between two pushes
+
+    def __post_init__(self):
+        self.goal = None
+        self._d, self._pushed, self._level, self._since = 0, 0, 0.0, -np.inf
+        self._seen: list[tuple[float, np.ndarray]] = []
+
+    def set_goal(self, goal) -> None:
+        self.goal = np.asarray(goal, float)
+        self._d, self._since = 0, -np.inf
+
+    def step(self, t: float, p: np.ndarray, R_BE: np.ndarray, dt: float) -> tuple[int, np.ndarray]:
+        """(class pushed, force (3,) N in B) for the sample period after ``t``, given the
+        flange's position ``p`` (B) and orientation ``R_BE`` now; ``dt`` the period, s."""
+        self._seen.append((t, p.copy()))
+        while len(self._seen) > 1 and self._seen[1][0] <= t - self.reaction:
+            del self._seen[0]
+        seen = self._seen[0][1]
+        to_goal = self.goal - seen
+        dist = float(np.linalg.norm(to_goal))
+        dirs_B = DIRECTIONS @ R_BE.T  # the ten buttons' directions in B
+        if self._d:
+            u = dirs_B[self._d - 1]
+            along = float(u @ to_goal)
+            if along < 0.5 * self.tolerance or along < 0.5 * dist:
+                self._d, self._since = 0, t
+        elif dist > self.tolerance and t - self._since >= self.pause:
+            self._d = int(np.argmax(dirs_B @ (to_goal / dist))) + 1
+        target = 1.0 if self._d else 0.0
+        self._level = min(max(self._level + np.sign(target - self._level) * dt / self.rise, 0.0), 1.0)
+        if self._level <= 0.0:
+            self._pushed = 0
+            return 0, np.zeros(3)
+        d = self._d or self._pushed
+        self._pushed = d
+        return d, self.force * self._level * dirs_B[d - 1]
+
+
+@dataclass
+class LeadLog:
+    """Per streamed sample of a lead-through run: time (s), flange position (m, B), the
+    operator's push (class and force N, B), the classifier's class, the cost of the
+    sample's monitoring step (signals, feature, both nets, heuristics; s of CPU), and
+    the refusals (time, reason)."""
+
+    t: list = field(default_factory=list)
+    position: list = field(default_factory=list)
+    pushed: list = field(default_factory=list)
+    force: list = field(default_factory=list)
+    decided: list = field(default_factory=list)
+    cost: list = field(default_factory=list)
+    refusals: list = field(default_factory=list)
+
+    def arrays(self) -> dict:
+        return {"t": np.array(self.t), "position": np.array(self.position).reshape(-1, 3),
+                "pushed": np.array(self.pushed, int), "force": np.array(self.force).reshape(-1, 3),
+                "decided": np.array(self.decided, int), "cost": np.array(self.cost)}
+
+
+class _Lead(Skill):
+    """The lead-through program of one goal (module docstring): the operator pushes, the
+    monitor classifies each streamed sample, the set-point moves along the class's
+    direction; the skill ends once the flange is within the operator's tolerance of the
+    goal and the robot has settled, or after ``max_time``."""
+
+    def __init__(self, sim, robot, servo, monitor, stream, operator, q0, *, speed, accel, margin, workspace,
+                 max_time, rng, log, n_pre):
+        self.sim, self.robot, self.servo, self.monitor, self.stream = sim, robot, servo, monitor, stream
+        self.op, self.speed, self.accel, self.margin = operator, speed, accel, margin
+        self.box = np.asarray(workspace, float).reshape(2, 3)
+        self.max_time, self.rng, self.log = max_time, rng, log
+        self.q_cmd, self.dq_cmd = np.array(q0, float), np.zeros(len(q0))
+        self.target = JointTarget(self.q_cmd, self.dq_cmd)
+        self.v = np.zeros(3)  # m/s, the flange set-point's velocity (B)
+        self.v_goal = np.zeros(3)
+        self.lo, self.hi = (np.asarray(x, float) for x in sim.arm_joint_limits())
+        step = getattr(robot, "stream_step", 1)
+        self.step_k = max(1, int(round(robot.control_rate / 25.0))) if step == 1 else step
+        self.n_pre, self.dt = n_pre, sim.timestep
+        self.force = np.zeros(3)
+        self.phases = [["lead", 0.0]]
+        self.done_at = None
+        self._refusing = False
+        self._rest_since = None
+
+    def _sample(self, t, state) -> None:
+        """The streamed sample at ``t``: what the robot reports, the monitor's class."""
+        c0 = time.process_time()
+        tau = self.servo.torque(state, self.target)
+        q, dq = state.q.copy(), state.dq.copy()
+        rec = Recording(dt=self.dt, q=q[None], dq=dq[None], tau_cmd=tau[None].copy(), pose=state.pose[None].copy(),
+                        jacobian=state.J[None].copy(), calibration=slice(0, 1), record=slice(0, 1))
+        sig = self.robot.signals(rec, self.sim.model, self.rng)
+        sig.pop("__t__", None)
+        settled = float(not self.v.any() and np.max(np.abs(dq)) < SETTLED_SPEED)
+        sig["settled"] = np.array([[settled]])
+        if "twist_B" not in sig:
+            sig["twist_B"] = (state.J @ dq)[None]
+        row = self.stream.update(t, self.stream.raw(Trial(np.array([t]), sig, "success"))[0])
+        d = self.monitor.classify(t, row)
+        self.log.cost.append(time.process_time() - c0)
+        self.log.decided.append(d)
+        R = quat_to_matrix(state.pose[3:])
+        self.v_goal = self.speed * (R @ DIRECTIONS[d - 1]) if d else np.zeros(3)
+
+    def command(self, k, t, state):
+        if t < 0.0:
+            return self.target
+        j = k - self.n_pre
+        p = state.pose[:3]
+        if j % self.step_k == 0:
+            R = quat_to_matrix(state.pose[3:])
+            pushed, self.force = self.op.step(t, p, R, self.step_k * self.dt)
+            self.log.t.append(t), self.log.position.append(p.copy()), self.log.pushed.append(pushed)
+            self.log.force.append(self.force.copy())
+            self._sample(t, state)
+            near = np.linalg.norm(self.op.goal - p) < self.op.tolerance
+            if near and not pushed and not self.v.any():
+                self._rest_since = t if self._rest_since is None else self._rest_since
+                if t - self._rest_since >= 0.2:
+                    self.done_at = t
+                    return None
+            else:
+                self._rest_since = None
+            if t >= self.max_time:
+                return None
+        if self.force.any():
+            self.sim.apply_external_force(self.force)
+        self._move(t)
+        return self.target
+
+    def _move(self, t) -> None:
+        """One cycle of the set-point: the velocity towards ``v_goal`` within ``accel``,
+        the joints by resolved rates, refused at the limits and the workspace's walls."""
+        dv = self.v_goal - self.v
+        n = np.linalg.norm(dv)
+        a = self.accel * self.dt
+        self.v = self.v_goal.copy() if n <= a else self.v + dv * (a / n)
+        if not self.v.any():
+            self.dq_cmd[:] = 0.0
+            return
+        model = self.sim.model
+        J = model.jacobian(self.q_cmd)
+        twist = np.concatenate((self.v, np.zeros(3)))
+        dq = J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(6), twist)
+        q_next = self.q_cmd + dq * self.dt
+        p_next = model.fk(q_next)[:3]
+        why = None
+        near_limit = (q_next < self.lo + self.margin) | (q_next > self.hi - self.margin)
+        if near_limit.any():
+            i = int(np.argmax(near_limit))
+            why = f"joint {i + 1} would come within {self.margin:g} rad of its limit ({q_next[i]:.3f} rad)"
+        elif np.any(p_next < self.box[0]) or np.any(p_next > self.box[1]):
+            why = f"the flange would leave the workspace box ({np.round(p_next, 3).tolist()} m)"
+        if why is not None:
+            if not self._refusing:
+                self.log.refusals.append((float(t), f"lead-through refused, robot holds: {why}"))
+            self._refusing = True
+            self.v[:] = 0.0
+            self.dq_cmd[:] = 0.0
+            return
+        self._refusing = False
+        self.q_cmd[:] = q_next
+        self.dq_cmd[:] = dq
+
+
+def lead_to_points(sim, robot, classifier, feature, goals, q0, *, operator: Operator | None = None,
+                   speed: float = 0.05, accel: float = 0.5, margin: float = 0.05, workspace=None,
+                   max_time: float = 60.0, seed: int = 0) -> list[dict]:
+    """Lead the flange of ``robot`` on ``sim`` from ``q0`` to each of ``goals`` (m, B) in
+    turn with the fitted ``classifier`` (a SampleClassifier on ``feature``'s rows, the
+    ``softbot_window`` feature with its ``stream``). One dict per goal: the goal, the
+    final position and distance (m), the time taken (s; None if not reached within
+    ``max_time``), the refusals, and the run's per-sample log (``LeadLog.arrays``)."""
+    if speed <= 0 or accel <= 0:
+        raise ConfigError(f"lead-through: speed and accel must be positive (got {speed}, {accel})")
+    box = np.asarray(workspace if workspace is not None else [[-np.inf] * 3, [np.inf] * 3], float)
+    rng = np.random.default_rng(seed)
+    op = operator or Operator()
+    servo = JointServo(robot, sim.model, q0)
+    sim.reset(np.asarray(q0, float))
+    q_start = np.asarray(q0, float)
+    out = []
+    for g in goals:
+        op.set_goal(g)
+        log = LeadLog()
+        monitor, stream = classifier.monitor(), feature.stream(rate=1.0 / (sim.timestep * _stream_step(robot)))
+        n_pre = standstill_cycles(robot, sim.timestep, 0.0)[0]
+        skill = _Lead(sim, robot, servo, monitor, stream, op, q_start, speed=speed, accel=accel, margin=margin,
+                      workspace=box, max_time=max_time, rng=rng, log=log, n_pre=n_pre)
+        rollout(sim, robot, servo, skill, settle_time=0.0)
+        q_start = skill.q_cmd.copy()
+        p = np.asarray(log.position[-1]) if log.position else sim.pose()[:3]
+        out.append({"goal": np.asarray(g, float), "final": p, "distance": float(np.linalg.norm(p - g)),
+                    "time": skill.done_at, "refusals": list(log.refusals), "q": sim.state()[0].copy(),
+                    "log": log.arrays()})
+    return out
+
+
+def _stream_step(robot) -> int:
+    """Control cycles per streamed sample: the robot's own stream, else 25 Hz."""
+    step = getattr(robot, "stream_step", None)
+    return int(step) if step else max(1, int(round(robot.control_rate / 25.0)))
+
+
+class _Move(Skill):
+    """A joint move of the servo through ``poses`` (rad) in turn, each a min-jerk
+    profile of ``move_time`` s followed by ``dwell`` s at rest."""
+
+    def __init__(self, q0, poses, move_time, dwell):
+        self.path = [np.asarray(q0, float)] + [np.asarray(p, float) for p in poses]
+        self.move_time, self.dwell = move_time, dwell
+        self.target = JointTarget(self.path[0].copy(), np.zeros(len(q0)))
+        self.phases = [[f"move_{i + 1}", i * (move_time + dwell)] for i in range(len(poses))]
+        self.arrivals: list[float] = []
+
+    def command(self, k, t, state):
+        if t < 0:
+            return self.target
+        seg = self.move_time + self.dwell
+        i = int(t // seg)
+        if i >= len(self.path) - 1:
+            return None
+        s = min((t - i * seg) / self.move_time, 1.0)
+        a, b = self.path[i], self.path[i + 1]
+        self.target.q[:] = a + (b - a) * min_jerk(s)
+        self.target.dq[:] = 0.0
+        return self.target
+
+
+def play_back(sim, robot, recorded, order, *, move_time: float = 2.0, dwell: float = 0.5) -> dict:
+    """Visit the recorded joint postures ``recorded`` (list of (dof,) rad; 1-based
+    ``order``) with the servo: per visit the distance (m) of the flange, at the end of
+    the dwell, from the flange pose of the recorded posture (the model's fk), and the
+    largest such distance."""
+    poses = [np.asarray(recorded[i - 1], float) for i in order]
+    q0 = np.asarray(sim.state()[0], float)
+    servo = JointServo(robot, sim.model, q0)
+    skill = _Move(q0, poses, move_time, dwell)
+    rec = rollout(sim, robot, servo, skill, settle_time=0.0)
+    n0, seg = rec.record.start, int(round((move_time + dwell) / rec.dt))
+    errors = []
+    for i, q in enumerate(poses):
+        k = min(n0 + (i + 1) * seg - 1, len(rec.q) - 1)
+        errors.append(float(np.linalg.norm(rec.pose[k, :3] - sim.model.fk(q)[:3])))
+    return {"order": list(order), "errors": errors, "max_error": max(errors) if errors else 0.0}
