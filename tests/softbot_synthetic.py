@@ -27,9 +27,10 @@ _N = np.array([[0.0, 0.0, 0.0, 1.0, 0.0, 0.3],  # toy rotation vector per joint 
                [1.0, 0.0, 0.0, 0.2, 0.0, 1.0]])
 
 
-def lead_trial(seed: int, n: int = 500, twist: bool = True, force_scale: float = 1.0) -> Trial:
-    """One synthetic trial of ``n`` samples at 25 Hz: three to five pushes (5-30 N times
-    ``force_scale``, 0.6-2 s, ramped in and out over 0.2 s) while the arm moves or rests."""
+def lead_trial(seed: int, n: int = 500, twist: bool = True, force_scale: float = 1.0, pushes: int = 4) -> Trial:
+    """One synthetic trial of ``n`` samples at 25 Hz: ``pushes`` pushes or one more (5-30 N
+    times ``force_scale``, 0.6-2 s, ramped in and out over 0.2 s, overlapping ones
+    overwrite) while the arm moves or rests."""
     rng = np.random.default_rng(seed)
     t = np.arange(n) / RATE
     # joint velocity: smooth random segments, zero while resting
@@ -46,7 +47,7 @@ def lead_trial(seed: int, n: int = 500, twist: bool = True, force_scale: float =
     R = Rotation.from_rotvec((q - q[0]) @ _N.T) * Rotation.from_euler("XYZ", [0.0, np.pi / 2, 0.0])
     force_E = np.zeros((n, 3))
     labels = np.zeros(n, np.int64)
-    for _ in range(int(rng.integers(3, 6))):
+    for _ in range(pushes + int(rng.integers(0, 2))):
         a = int(rng.integers(0, n - 60))
         length = int(rng.integers(15, 50))
         c = int(rng.integers(1, len(CLASSES)))
