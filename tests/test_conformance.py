@@ -34,6 +34,7 @@ CHEAPER = {
     ("detector", "hmm"): {"n_components": 4, "n_iter": 20},
     ("detector", "lstm_vae"): {"hidden": 16, "epochs": 4},
     ("detector", "omnianomaly"): {"hidden": 16, "flows": 2, "epochs": 4},
+    ("detector", "softbot"): {"epochs": 2, "batch_size": 64},
     ("task", "door"): {"speed": 0.1, "open_angle": 30 * DEG, "collision_angle_range": (6 * DEG, 18 * DEG)},
 }
 
@@ -88,8 +89,17 @@ def _backend_context(backend):
     return {"robot": _plugin("robot", _default("robot"))}
 
 
+def _feature_context(feature):
+    """Features that read signals the toy trials lack get trials that carry them."""
+    if feature.plugin_name == "softbot_window":  # torques, angles, settled flag of a lead-through
+        from softbot_synthetic import lead_trial
+        return {"trials": [lead_trial(1, n=120), lead_trial(2, n=80, twist=False)]}
+    return {}
+
+
 #: kind -> the companions its checks run with
-CONTEXTS = {"robot": _robot_context, "backend": _backend_context, "task": _task_context}
+CONTEXTS = {"robot": _robot_context, "backend": _backend_context, "task": _task_context,
+            "feature": _feature_context}
 CASES = [pytest.param(case.values[0], id=f"{kind}-{case.id}")
          for kind in registry.GROUPS for case in _cases(kind, CONTEXTS.get(kind, lambda plugin: {}))]
 
