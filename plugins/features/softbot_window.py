@@ -44,12 +44,22 @@ from framework.interfaces import Feature, FeatureSeq
 from framework.params import integer_at_least, positive
 from framework.trial import Trial
 
-#: the 20 raw signals of one sample, in the order of a step's columns
-RAW_COLUMNS: tuple[str, ...] = (tuple(f"tau{i}" for i in range(1, 7)) + tuple(f"q{i}" for i in range(1, 7))
-                                + ("x", "y", "z", "rx", "ry", "rz", "speed", "settled"))
+def raw_columns(dof: int = 6) -> tuple[str, ...]:
+    """The raw signals of one sample of a ``dof``-joint arm, in the order of a step's
+    columns: 2 dof + 8 (the TX90's 20)."""
+    return (tuple(f"tau{i}" for i in range(1, dof + 1)) + tuple(f"q{i}" for i in range(1, dof + 1))
+            + ("x", "y", "z", "rx", "ry", "rz", "speed", "settled"))
+
+
+def angle_columns(dof: int = 6) -> tuple[int, int, int]:
+    """The columns of the rotation angles, whose differences are wrapped to [-pi, pi)."""
+    return (2 * dof + 3, 2 * dof + 4, 2 * dof + 5)
+
+
+#: the TX90's 20 raw signals
+RAW_COLUMNS: tuple[str, ...] = raw_columns(6)
 N_RAW = len(RAW_COLUMNS)
-#: the columns of the rotation angles, whose differences are wrapped to [-pi, pi)
-ANGLE_COLUMNS = (15, 16, 17)
+ANGLE_COLUMNS = angle_columns(6)
 #: a time step longer than this many sample periods is a gap
 GAP_FACTOR = 1.5
 
@@ -82,27 +92,31 @@ def _euler_xyz(quat: np.ndarray) -> np.ndarray:
 
 
 def raw_row(tau, q, pose_B_E, settled, speed: float) -> np.ndarray:
-    """(20,) raw signals of one sample (``RAW_COLUMNS``) from the controller's values:
-    torques (6,) N m, angles (6,) rad, flange pose (7,) in B, settled flag, speed m/s
-    (e.g. the norm of twist_B's linear part): what ``WindowStream.update`` takes online."""
-    out = np.empty(N_RAW)
-    out[:6], out[6:12] = tau, q
+    """(2 dof + 8,) raw signals of one sample (``raw_columns``; the TX90's 20) from the
+    controller's values: torques (dof,) N m, angles (dof,) rad, flange pose (7,) in B,
+    settled flag, speed m/s (e.g. the norm of twist_B's linear part): what
+    ``WindowStream.update`` takes online."""
+    n = len(q)
+    out = np.empty(2 * n + 8)
+    out[:n], out[n:2 * n] = tau, q
     pose = np.asarray(pose_B_E, float)
-    out[12:15] = pose[:3]
-    out[15:18] = _euler_xyz(pose[None, 3:7])[0]
-    out[18] = speed
-    out[19] = 1.0 if float(np.ravel(settled)[0]) > 0.5 else 0.0
+    out[2 * n:2 * n + 3] = pose[:3]
+    out[2 * n + 3:2 * n + 6] = _euler_xyz(pose[None, 3:7])[0]
+    out[2 * n + 6] = speed
+    out[2 * n + 7] = 1.0 if float(np.ravel(settled)[0]) > 0.5 else 0.0
     return out
 
 
 def raw_signals(trial: Trial) -> np.ndarray:
-    """(N, 20) raw signals of every sample (``RAW_COLUMNS``, SI units). InvalidInput
-    where a signal holds NaN or inf, ConfigError where one has the wrong width."""
-    need = {"tau": 6, "q": 6, "pose_B_E": 7, "settled": 1}
+    """(N, 2 dof + 8) raw signals of every sample (``raw_columns``, SI units; the TX90's
+    20), dof the width of ``q``. InvalidInput where a signal holds NaN or inf,
+    ConfigError where one has the wrong width."""
+    dof = trial["q"].shape[1] if "q" in trial.signals else 6
+    need = {"tau": dof, "q": dof, "pose_B_E": 7, "settled": 1}
     for name, width in need.items():
         if name in trial.signals and trial[name].shape[1] != width:
             raise ConfigError(f"feature 'softbot_window': signal {name!r} must have {width} columns "
-                              f"(the TX90's six joints, a pose (7), a flag), got {trial[name].shape[1]}")
+                              f"(one per joint of q, a pose (7), a flag), got {trial[name].shape[1]}")
     pose = np.asarray(trial["pose_B_E"], float)
     for name in ("tau", "q", "pose_B_E", "settled") + (("twist_B",) if "twist_B" in trial.signals else ()):
         if not np.all(np.isfinite(trial[name])):
@@ -127,7 +141,7 @@ def raw_signals(trial: Trial) -> np.ndarray:
 def _differences(raw: np.ndarray, starts: np.ndarray) -> np.ndarray:
     d = np.zeros_like(raw)
     d[1:] = raw[1:] - raw[:-1]
-    a = list(ANGLE_COLUMNS)
+    a = list(angle_columns((raw.shape[1] - 8) // 2))
     d[:, a] = (d[:, a] + np.pi) % (2 * np.pi) - np.pi
     d[starts] = 0.0
     return d
@@ -136,12 +150,13 @@ def _differences(raw: np.ndarray, starts: np.ndarray) -> np.ndarray:
 def windows(raw: np.ndarray, window: int = 11, differences: bool = True,
             starts: np.ndarray | None = None) -> np.ndarray:
     """(N, window * 40) rows (``window * 20`` without differences) of the raw signals
-    ``raw`` (N, 20): step-major, oldest first, each step its raw signals then their
-    differences. ``starts`` (N,) bool marks where a window restarts (padded with that
-    sample, differences zero); default: only at the first sample."""
+    ``raw`` (N, 20; 2 dof + 8 for another arm): step-major, oldest first, each step its
+    raw signals then their differences. ``starts`` (N,) bool marks where a window
+    restarts (padded with that sample, differences zero); default: only at the first
+    sample."""
     raw = np.asarray(raw, float)
-    if raw.ndim != 2 or raw.shape[1] != N_RAW:
-        raise InvalidInput(f"invalid input: raw signals must be (N, {N_RAW}), got {raw.shape}")
+    if raw.ndim != 2 or raw.shape[1] < 10 or raw.shape[1] % 2:
+        raise InvalidInput(f"invalid input: raw signals must be (N, 2 dof + 8), e.g. (N, {N_RAW}), got {raw.shape}")
     if not np.all(np.isfinite(raw)):
         raise InvalidInput(f"invalid input: raw signals contain NaN or inf (at {np.argwhere(~np.isfinite(raw))[0].tolist()})")
     n = raw.shape[0]
@@ -161,14 +176,14 @@ def windows(raw: np.ndarray, window: int = 11, differences: bool = True,
     return step[src].reshape(n, -1)
 
 
-def column_names(window: int = 11, differences: bool = True) -> tuple[str, ...]:
+def column_names(window: int = 11, differences: bool = True, dof: int = 6) -> tuple[str, ...]:
     """The names of ``windows``' columns: ``<name>@-<lag>`` and ``d<name>@-<lag>``."""
-    out = []
+    out, raw = [], raw_columns(dof)
     for lag in range(window - 1, -1, -1):
         suffix = f"@-{lag}" if lag else "@0"
-        out += [c + suffix for c in RAW_COLUMNS]
+        out += [c + suffix for c in raw]
         if differences:
-            out += ["d" + c + suffix for c in RAW_COLUMNS]
+            out += ["d" + c + suffix for c in raw]
     return tuple(out)
 
 
@@ -178,14 +193,16 @@ class WindowStream:
     A NaN or inf sample raises InvalidInput; a step longer than 1.5 sample periods
     restarts the window (``restarts`` counts them); time must increase."""
 
-    def __init__(self, rate: float, window: int = 11, differences: bool = True):
+    def __init__(self, rate: float, window: int = 11, differences: bool = True, dof: int = 6):
         if not (isinstance(rate, (int, float)) and np.isfinite(rate) and rate > 0):
             raise ConfigError(f"softbot_window stream: rate={rate!r} is invalid; allowed: a finite rate > 0 (Hz)")
         self.rate, self.window, self.differences = float(rate), int(window), bool(differences)
         self._gap = GAP_FACTOR / self.rate
-        self._w = 2 * N_RAW if self.differences else N_RAW
+        self._n = n = 2 * int(dof) + 8
+        self._columns = raw_columns(int(dof))
+        self._w = 2 * n if self.differences else n
         self._buf = np.zeros((self.window, self._w))
-        self._angles = np.array(ANGLE_COLUMNS)
+        self._angles = np.array(angle_columns(int(dof)))
         self.reset()
 
     def reset(self) -> None:
@@ -196,8 +213,9 @@ class WindowStream:
 
     def update(self, t: float, raw_row) -> np.ndarray:
         x = np.asarray(raw_row, float)
-        if x.shape != (N_RAW,):
-            raise InvalidInput(f"invalid input at t={t}: a sample has {N_RAW} raw signals ({', '.join(RAW_COLUMNS)}), "
+        N = self._n
+        if x.shape != (N,):
+            raise InvalidInput(f"invalid input at t={t}: a sample has {N} raw signals ({', '.join(self._columns)}), "
                                f"got shape {x.shape}")
         if not (np.isfinite(x).all() and np.isfinite(t)):
             raise InvalidInput(f"invalid input at t={t}: sample contains NaN or inf")
@@ -207,16 +225,16 @@ class WindowStream:
         if self._t is None or t - self._t > self._gap:
             if self._t is not None:
                 self.restarts += 1
-            buf[:, :N_RAW] = x
-            buf[:, N_RAW:] = 0.0
+            buf[:, :N] = x
+            buf[:, N:] = 0.0
         else:
             buf[:-1] = buf[1:]
-            buf[-1, :N_RAW] = x
+            buf[-1, :N] = x
             if self.differences:
                 d = x - self._prev
                 a = self._angles
                 d[a] = (d[a] + np.pi) % (2 * np.pi) - np.pi
-                buf[-1, N_RAW:] = d
+                buf[-1, N:] = d
         self._t, self._prev = float(t), x
         return buf.ravel().copy()
 
@@ -228,9 +246,11 @@ def _bool(v) -> str | None:
 class SoftbotWindow(Feature):
     """Sequence feature ``softbot_window``: at every sample the ``window`` most recent
     steps of the 20 raw signals (and, with ``differences``, their differences): the
-    Softbot paper's 440 network inputs (220 without differences). The FeatureSeq carries
-    the trial's ``sample_labels``, label, onset and meta, plus meta ``window`` and
-    ``step_width`` (40 or 20: the columns of one step) and ``restarts`` (gaps found)."""
+    Softbot paper's 440 network inputs (220 without differences); an arm of another dof
+    (the Franka's 7) gives 2 dof + 8 raw signals a step. The FeatureSeq carries the
+    trial's ``sample_labels``, label, onset and meta, plus meta ``window`` and
+    ``step_width`` (40 or 20 on the TX90: the columns of one step) and ``restarts``
+    (gaps found)."""
 
     requires = ("tau", "q", "pose_B_E", "settled")
     param_rules = {"window": integer_at_least(1), "differences": _bool}
@@ -239,12 +259,12 @@ class SoftbotWindow(Feature):
         self.window = window
         self.differences = differences
 
-    @property
-    def step_width(self) -> int:
-        return 2 * N_RAW if self.differences else N_RAW
+    def step_width(self, dof: int = 6) -> int:
+        """Columns of one step of a ``dof``-joint arm."""
+        return (2 if self.differences else 1) * (2 * dof + 8)
 
-    def columns(self) -> tuple[str, ...]:
-        return column_names(self.window, self.differences)
+    def columns(self, dof: int = 6) -> tuple[str, ...]:
+        return column_names(self.window, self.differences, dof)
 
     def transform(self, trial: Trial) -> FeatureSeq:
         self.validate()
@@ -253,13 +273,15 @@ class SoftbotWindow(Feature):
         starts = gap_starts(trial.t, _period(trial))
         values = windows(raw, self.window, self.differences, starts)
         meta = dict(trial.meta)
-        meta.update(window=self.window, step_width=self.step_width, restarts=int(starts[1:].sum()))
-        return FeatureSeq(t=np.asarray(trial.t, float), values=values, columns=self.columns(), label=trial.label,
+        dof = (raw.shape[1] - 8) // 2
+        meta.update(window=self.window, step_width=self.step_width(dof), restarts=int(starts[1:].sum()))
+        return FeatureSeq(t=np.asarray(trial.t, float), values=values, columns=self.columns(dof), label=trial.label,
                           onset=trial.onset, meta=meta, sample_labels=trial.sample_labels)
 
-    def stream(self, rate: float) -> WindowStream:
-        """The window online at ``rate`` (Hz): ``update(t, raw_row)`` per sample."""
+    def stream(self, rate: float, dof: int = 6) -> WindowStream:
+        """The window online at ``rate`` (Hz) of a ``dof``-joint arm: ``update(t,
+        raw_row)`` per sample."""
         self.validate()
         if positive(rate) is not None:
             raise ConfigError(f"softbot_window stream: rate={rate!r} is invalid; allowed: a finite rate > 0 (Hz)")
-        return WindowStream(rate, self.window, self.differences)
+        return WindowStream(rate, self.window, self.differences, dof)
