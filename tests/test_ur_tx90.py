@@ -272,3 +272,21 @@ def test_yaml_lists_every_parameter_with_its_default(cls):
 def test_invalid_params_rejected(cls, kw):
     with pytest.raises(ConfigError, match=list(kw)[0]):
         cls(**kw).validate()
+
+
+def test_tx90_motor_torque_carries_the_drive_friction():
+    """tau = tau_cmd + Fc tanh(dq / v_s) + Fv dq + noise: with the noise off, the reported
+    torque minus the commanded one is the friction model, opposing motion, zero at rest."""
+    robot = TX90(torque_noise_rel=0.0)
+    rec, sig = _record(robot, force=(0, 0, 0), n_cal=50, n_rec=250)
+    rated = np.array(robot.tau_max)
+    dq = np.array([[0.0] * 6, [0.5] * 6, [-0.5] * 6, [0.001] * 6])
+    F = robot.friction_torque(dq)
+    assert np.allclose(F[0], 0) and np.all(F[1] > 0) and np.allclose(F[2], -F[1])
+    assert np.allclose(F[1], robot.coulomb_friction_rel * rated * np.tanh(0.5 / robot.friction_speed)
+                       + robot.viscous_friction_rel * rated * 0.5)
+    assert np.all(np.abs(F[3]) < 0.1 * robot.coulomb_friction_rel * rated)  # smoothed through zero speed
+    idx = np.arange(len(rec.q))[rec.record][::robot.stream_step]
+    assert np.allclose(sig["tau"], rec.tau_cmd[idx] + robot.friction_torque(rec.dq[idx]), rtol=0, atol=1e-12)
+    off = TX90(torque_noise_rel=0.0, coulomb_friction_rel=0.0, viscous_friction_rel=0.0)
+    assert np.allclose(off.signals(rec, None, np.random.default_rng(0))["tau"], rec.tau_cmd[idx])

@@ -7,3 +7,8 @@ cart_damping_ratio: 1.0  # 1, damping ratio per Cartesian axis (1 = critically d
 nullspace_stiffness: 20.0  # N m/rad, joint stiffness towards the start posture in the task null space
 calibration_time: 0.2  # s, unloaded standstill before a skill
 stream_rate: 25.0  # Hz, rate of the streamed signals (Softbot paper); divides the 250 Hz control cycle
+servo_bandwidth: 20.0  # Hz, natural frequency of every joint of the joint position servo (estimate)
+servo_damping_ratio: 1.0  # 1, damping ratio of every joint of the joint position servo
+coulomb_friction_rel: 0.02  # 1, Coulomb drive friction in the reported motor torque, share of the rated effort (estimate)
+viscous_friction_rel: 0.01  # s/rad, viscous drive friction, share of the rated effort per rad/s (estimate)
+friction_speed: 0.02  # rad/s, joint speed smoothing the Coulomb step (tanh(dq / friction_speed)) (estimate)

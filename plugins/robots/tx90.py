@@ -52,9 +52,18 @@ class TX90(Robot):
             (``leadthrough``): natural frequency (Hz) and damping ratio of every joint.
             An estimate: 20 Hz gives about 0.8 mm of give under 20 N at the flange;
             the CS8's servo gains are not published.
+        coulomb_friction_rel, viscous_friction_rel, friction_speed: the drive friction
+            the reported motor torque carries (the engines simulate no joint friction,
+            and under the stiff servo the motion is the same whether or not they do):
+            tau_reported = tau_cmd + Fc tanh(dq / v_s) + Fv dq + noise per joint, with
+            Fc = ``coulomb_friction_rel`` x rated effort (N m), Fv =
+            ``viscous_friction_rel`` x rated effort per rad/s (N m s/rad) and v_s =
+            ``friction_speed`` (rad/s, the width of the smoothed stiction step).
+            Estimates: industrial gear friction is a few percent of the rated torque
+            (Stäubli publishes no figure); 2 % Coulomb, 1 % per rad/s viscous, 0.02 rad/s.
 
     Signals (at stream_rate; key ``__t__`` gives their times from the record start, s):
-    q, dq (6), tau (6, motor torque = applied + noise, N m), pose_B_E (flange pose in B)
+    q, dq (6), tau (6, motor torque = applied + drive friction + noise, N m), pose_B_E (flange pose in B)
     and twist_B (flange linear then angular velocity in B, m/s and rad/s).
     """
 
@@ -80,12 +89,15 @@ class TX90(Robot):
     work_point: ClassVar[tuple[float, float, float]] = (0.6, 0.0, 0.3)
 
     param_rules = {"torque_noise_rel": non_negative, **IMPEDANCE_RULES, "stream_rate": positive,
-                   "servo_bandwidth": positive, "servo_damping_ratio": positive}
+                   "servo_bandwidth": positive, "servo_damping_ratio": positive,
+                   "coulomb_friction_rel": non_negative, "viscous_friction_rel": non_negative,
+                   "friction_speed": positive}
 
     def __init__(self, torque_noise_rel: float = 0.003, model_error: float = 0.05,
                  cart_stiffness_trans: float = 10000.0, cart_stiffness_rot: float = 1000.0,
                  cart_damping_ratio: float = 1.0, nullspace_stiffness: float = 20.0, calibration_time: float = 0.2,
-                 stream_rate: float = 25.0, servo_bandwidth: float = 20.0, servo_damping_ratio: float = 1.0):
+                 stream_rate: float = 25.0, servo_bandwidth: float = 20.0, servo_damping_ratio: float = 1.0,
+                 coulomb_friction_rel: float = 0.02, viscous_friction_rel: float = 0.01, friction_speed: float = 0.02):
         self._store_params(locals())
 
     def _validate_extra(self) -> None:
@@ -100,13 +112,22 @@ class TX90(Robot):
         """Control cycles per streamed sample."""
         return int(round(self.control_rate / self.stream_rate))
 
+    def friction_torque(self, dq) -> np.ndarray:
+        """The drive friction (N m) at joint speeds ``dq`` (..., 6) rad/s: Fc tanh(dq /
+        v_s) + Fv dq (see the parameters)."""
+        rated = np.asarray(self.tau_max, float)
+        dq = np.asarray(dq, float)
+        return (self.coulomb_friction_rel * rated * np.tanh(dq / self.friction_speed)
+                + self.viscous_friction_rel * rated * dq)
+
     def urdf_path(self) -> str:
         return model_path("tx90")
 
     def signals(self, rec: Recording, model, rng: np.random.Generator) -> dict[str, np.ndarray]:
         self.validate()
-        sigma = self.torque_noise_rel * np.asarray(self.tau_max, float)
-        tau = rec.tau_cmd + rng.normal(0.0, 1.0, rec.tau_cmd.shape) * sigma
+        rated = np.asarray(self.tau_max, float)
+        sigma = self.torque_noise_rel * rated
+        tau = rec.tau_cmd + self.friction_torque(rec.dq) + rng.normal(0.0, 1.0, rec.tau_cmd.shape) * sigma
         idx = np.arange(len(rec.q))[rec.record][:: self.stream_step]
         twist = np.einsum("nij,nj->ni", rec.jacobian[idx], rec.dq[idx])
         return {
