@@ -8,7 +8,7 @@ from hydra.core.global_hydra import GlobalHydra
 
 from framework import registry
 from framework.cli import CONF_DIR, GROUPS
-from framework.errors import UnsupportedError
+from framework.errors import ConfigError, UnsupportedError
 from framework.experiment import Context, build
 
 registry.register_configs(CONF_DIR)
@@ -38,6 +38,8 @@ def test_every_option_composes_and_builds(group, option):
         protocol.check(ctx)
     except UnsupportedError as exc:  # a robot the default task cannot use (pr2: no gripper for the peg)
         assert group == "robot" and option in str(exc) and "\n" not in str(exc), exc
+    except ConfigError as exc:  # a task without failures (leadthrough) for the default train_test protocol
+        assert group == "task" and "no failure outcomes" in str(exc) and "\n" not in str(exc), exc
     assert "protocol" in ctx.used
 
 

@@ -7,7 +7,7 @@ Kept affordable on 2 cores: detectors with many epochs or iterations and tasks r
 the cheaper parameters of ``CHEAPER`` (keyed by registered name; a plugin without an
 entry runs with its defaults), and each task's checks run once, on the default
 experiment's robot and backend (or the first robot that can do the task), for its first
-failed outcome.
+failed outcome (its only outcome where it has no failure).
 """
 from __future__ import annotations
 
@@ -35,6 +35,7 @@ CHEAPER = {
     ("detector", "lstm_vae"): {"hidden": 16, "epochs": 4},
     ("detector", "omnianomaly"): {"hidden": 16, "flows": 2, "epochs": 4},
     ("task", "door"): {"speed": 0.1, "open_angle": 30 * DEG, "collision_angle_range": (6 * DEG, 18 * DEG)},
+    ("task", "leadthrough"): {"duration": 2.0},
 }
 
 
@@ -76,7 +77,7 @@ def _task_context(task) -> dict:
             continue
         # one failed outcome (label, onset, signals, meta, the same trial again from the
         # same seed); every outcome of each task runs in the task's own tests
-        return {"robot": robot, "backend": backend, "outcomes": [next(o for o in task.outcomes if not is_success(o))]}
+        return {"robot": robot, "backend": backend, "outcomes": [next((o for o in task.outcomes if not is_success(o)), task.outcomes[0])]}
     raise AssertionError(f"no registered robot can do task {task.plugin_name!r} on {backend.plugin_name!r}")
 
 

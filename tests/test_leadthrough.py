@@ -149,7 +149,7 @@ def test_seeds_differ():
     assert not np.array_equal(a["q"], b["q"]) and a.meta["pushes"] != b.meta["pushes"]
 
 
-@pytest.mark.parametrize("robot,kw", [("ur5e", {}), ("franka", {"pitch": 0.6})])
+@pytest.mark.parametrize("robot,kw", [("ur5e", {}), ("franka", {})])
 def test_other_arms_decimated_to_the_sample_rate(robot, kw):
     tr = _trial(robot=robot, duration=1.5, push_gap=(0.1, 0.2), **kw)
     assert np.allclose(np.diff(tr.t), 1 / 25) and len(tr) == 38
@@ -184,4 +184,4 @@ def test_unsupported_robots_and_rates_refused_before_simulating():
     with pytest.raises(UnsupportedError, match="sample_rate"):
         LeadThroughTask(sample_rate=30.0).check_supported(_plugin("robot", "tx90"), pybullet)
     with pytest.raises(UnsupportedError, match="task.pitch"):  # the Franka cannot face out level there
-        LeadThroughTask(duration=1.0).run(_plugin("robot", "franka"), pybullet, "success", 0)
+        LeadThroughTask(duration=1.0, pitch=0.0).run(_plugin("robot", "franka"), pybullet, "success", 0)

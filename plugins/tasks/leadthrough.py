@@ -7,7 +7,8 @@ Skill
     stiff joint-space PD of the robot's ``servo_bandwidth`` with the model's bias
     feed-forward, torques clipped at ``tau_max``). Its set-point runs through a random
     sequence of *moves* and *rests* within ``region`` (a box in B, m), the flange "facing
-    out": the flange z axis along +x_B, tilted down by ``pitch`` (rad) and turned about
+    out": the flange z axis along +x_B, tilted down by ``pitch`` (rad; None: 0, the
+    Franka 0.6, ``DEFAULT_PITCH``) and turned about
     itself by a random roll within +-``roll`` (rad) per waypoint. A move goes to a random
     point of the box: inverse kinematics on the model (``framework.control.solve_ik``,
     within the joint limits, continued from the previous waypoint), then joint-space
@@ -54,7 +55,7 @@ Source
     the plane: ten directions in E; pushes from a light touch to a firm push, of varying
     duration, rise and fall; 747,000 samples in all. Not from the paper, estimates:
     the region (0.4-0.6, -0.2-0.2, 0.35-0.65 m: reachable facing out by the TX90 and the
-    UR5e; the Franka needs ``pitch`` >= 0.6 rad there), the force range 5-50 N (a
+    UR5e level, by the Franka tilted down 0.6 rad), the force range 5-50 N (a
     fingertip touch to a firm push of the hand), the ramps 0.1-0.5 s, holds 0.3-2 s,
     gaps 0.5-3 s, rests 0.5-4 s, speed limits 0.25 m/s and 1 rad/s, ``settle_speed``
     0.01 rad/s (about 0.6 deg/s, well above the give of the servo under a push ramp,
@@ -71,7 +72,7 @@ from framework.control import JointServo, JointTarget, Skill, rollout, skill_met
 from framework.errors import ConfigError, UnsupportedError
 from framework.geometry import matrix_to_quat, min_jerk, quat_to_matrix, rot_error
 from framework.interfaces import Backend, Robot, Task
-from framework.params import in_range, non_negative, positive
+from framework.params import in_range, non_negative, optional, positive
 from framework.trial import Trial
 
 #: the per-sample classes: no push, then the ten push directions in the flange frame E
@@ -84,6 +85,10 @@ DIRECTIONS.setflags(write=False)
 
 #: the region's default box in B, m: (x_min, y_min, z_min, x_max, y_max, z_max)
 DEFAULT_REGION = (0.4, -0.2, 0.35, 0.6, 0.2, 0.65)
+#: the flange's tilt below level (rad) where ``pitch`` is None, by robot (else 0): the
+#: Franka's wrist (joint 6 <= 3.82 rad) cannot hold its hand level facing out in the
+#: default region, tilted down by 0.6 rad it can (measured with solve_ik)
+DEFAULT_PITCH = {"franka": 0.6}
 #: rotation of the flange facing out: z_E along +x_B, x_E along +z_B, y_E along -y_B
 R_OUT = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
 #: IK tolerances of a waypoint: m and rad
@@ -136,7 +141,7 @@ def start_posture(robot, model, region=DEFAULT_REGION, pitch: float = 0.0, limit
         raise UnsupportedError(
             f"robot {robot.plugin_name!r} cannot face out at the centre of the lead-through region "
             f"{np.round(pose[:3], 3).tolist()} m (base frame, pitch {pitch:g} rad): {dp * 1000:.1f} mm, "
-            f"{dr:.3f} rad away at best; set task.region or task.pitch (the Franka: pitch >= 0.6)")
+            f"{dr:.3f} rad away at best; set task.region or task.pitch (tilt down, rad)")
     return q
 
 
@@ -184,7 +189,7 @@ def servo_for(robot, model, postures) -> JointServo:
 class _Plan:
     """The set-point schedule and the pushes of one trial, drawn from ``rng``."""
 
-    def __init__(self, task: "LeadThroughTask", robot, model, limits, q0, rng: np.random.Generator):
+    def __init__(self, task: "LeadThroughTask", robot, model, limits, q0, pitch: float, rng: np.random.Generator):
         self.q0 = q0
         self.segments = []  # (kind, t0, t1, qa, qb)
         box = np.asarray(task.region, float)
@@ -193,7 +198,7 @@ class _Plan:
         while t < task.duration:
             for _ in range(20):  # redraw a waypoint the arm cannot reach facing out
                 p = rng.uniform(lo, hi)
-                pose = np.concatenate((p, facing_out(task.pitch, rng.uniform(-task.roll, task.roll))))
+                pose = np.concatenate((p, facing_out(pitch, rng.uniform(-task.roll, task.roll))))
                 qb = solve_ik(model, pose, q, q0, limits=limits, **_IK)
                 dp, dr = _miss(model, qb, pose)
                 if dp <= _TOL_POS and dr <= _TOL_ROT:
@@ -293,12 +298,12 @@ class LeadThroughTask(Task):
 
     param_rules = {"duration": positive, "sample_rate": positive, "force_min": positive, "force_max": positive,
                    "label_threshold": positive, "speed": positive, "joint_speed": positive,
-                   "settle_speed": positive, "settle_time": non_negative, "pitch": in_range(-1.2, 1.2),
+                   "settle_speed": positive, "settle_time": non_negative, "pitch": optional(in_range(-1.2, 1.2)),
                    "roll": in_range(0.0, math.pi), "rest_probability": in_range(0.0, 1.0), "region": _region}
     param_rules.update({name: _pair for name in ("move_time", "rest_time", "push_ramp", "push_hold", "push_gap")})
 
     def __init__(self, duration: float = 60.0, sample_rate: float = 25.0, region: tuple = DEFAULT_REGION,
-                 pitch: float = 0.0, roll: float = 0.3, speed: float = 0.25, joint_speed: float = 1.0,
+                 pitch: float | None = None, roll: float = 0.3, speed: float = 0.25, joint_speed: float = 1.0,
                  move_time: tuple = (0.8, 3.0), rest_probability: float = 0.5, rest_time: tuple = (0.5, 4.0),
                  force_min: float = 5.0, force_max: float = 50.0, push_ramp: tuple = (0.1, 0.5),
                  push_hold: tuple = (0.3, 2.0), push_gap: tuple = (0.5, 3.0), label_threshold: float = 2.0,
@@ -322,6 +327,11 @@ class LeadThroughTask(Task):
                                    f"{robot.plugin_name!r}'s stream rate {rate:g} Hz; allowed: {rate:g} Hz divided "
                                    "by a whole number")
 
+    def pitch_for(self, robot) -> float:
+        """The flange's tilt below level (rad) on ``robot``: ``pitch``, or where it is
+        None the robot's ``DEFAULT_PITCH`` (0 for the TX90 and the UR5e)."""
+        return float(DEFAULT_PITCH.get(robot.plugin_name, 0.0) if self.pitch is None else self.pitch)
+
     @staticmethod
     def stream_rate(robot) -> float:
         """The rate (Hz) of ``robot``'s signals: its ``stream_rate`` where it has one, else
@@ -334,8 +344,9 @@ class LeadThroughTask(Task):
         plan_seed, noise_seed = (int(x) for x in rng.integers(2**31, size=2))
         with backend.create(robot, seed=seed) as sim:
             limits = sim.arm_joint_limits()
-            q0 = start_posture(robot, sim.model, self.region, self.pitch, limits)
-            plan = _Plan(self, robot, sim.model, limits, q0, np.random.default_rng(plan_seed))
+            pitch = self.pitch_for(robot)
+            q0 = start_posture(robot, sim.model, self.region, pitch, limits)
+            plan = _Plan(self, robot, sim.model, limits, q0, pitch, np.random.default_rng(plan_seed))
             sim.reset(q0)
             skill = _Lead(sim, plan, self.duration)
             rec = rollout(sim, robot, servo_for(robot, sim.model, plan.postures()), skill,
@@ -356,7 +367,7 @@ class LeadThroughTask(Task):
         signals["push_E"] = push_E
         meta.update({
             "classes": list(CLASSES), "sample_rate": float(self.sample_rate),
-            "region": [float(x) for x in self.region], "start_posture": [float(x) for x in q0],
+            "region": [float(x) for x in self.region], "pitch": pitch, "start_posture": [float(x) for x in q0],
             "segments": [[kind, float(t0), float(t1)] for kind, t0, t1, *_ in plan.segments],
             "pushes": [[float(a), float(b), float(c), float(d), float(e), int(f)] for a, b, c, d, e, f in plan.pushes],
         })
