@@ -181,6 +181,8 @@ def test_unsupported_robots_and_rates_refused_before_simulating():
     for robot in ("pr2", "baxter"):
         with pytest.raises(UnsupportedError, match=robot):
             LeadThroughTask().run(_plugin("robot", robot), pybullet, "success", 0)
+    with pytest.raises(UnsupportedError, match="mounting"):
+        LeadThroughTask().check_supported(_plugin("robot", "franka", mounting="wall"), pybullet)
     with pytest.raises(UnsupportedError, match="sample_rate"):
         LeadThroughTask(sample_rate=30.0).check_supported(_plugin("robot", "tx90"), pybullet)
     with pytest.raises(UnsupportedError, match="task.pitch"):  # the Franka cannot face out level there

@@ -30,6 +30,9 @@ Skill
     measured at that cycle: the arm gives way only by the servo's compliance and the
     push shows in the motor torques.
 
+    Robots: the rigid servo arms tx90, ur5e and franka, on a table (PR2 and Baxter, compliant
+    arms, are refused; so are other mountings).
+
 Outcomes
     success   the only one: a lead-through session has no failure (onset None).
 
@@ -41,7 +44,9 @@ Signals (at ``sample_rate`` Hz, t from the start of the first move)
              (a rest, or the standstill) and every joint speed of ``dq`` is below
              ``settle_speed`` (rad/s).
     push_E   (N, 3) the force applied in the cycle of the sample, in the flange axes E,
-             N: ground truth, never a classifier input.
+             N: ground truth, never a classifier input. It acts during that cycle's
+             step, after the sample's state and torque were taken: the torques answer
+             it from the next control cycle on.
     Per-sample labels (``Trial.sample_labels``, ``meta['classes'] = list(CLASSES)``):
     the push's class (1..10) while its magnitude is at least ``label_threshold`` N,
     else 0 ("none"). meta also lists the ``pushes`` (t0, rise, hold, fall, peak N,
@@ -320,6 +325,10 @@ class LeadThroughTask(Task):
 
     def check_supported(self, robot: Robot, backend: Backend) -> None:
         super().check_supported(robot, backend)
+        if robot.mounting != "table":  # the region and the facing-out pose are set in B = W
+            raise UnsupportedError(f"task 'leadthrough' needs the robot on a table (its region is in the base "
+                                   f"frame, which is the world's there); robot {robot.plugin_name!r} has "
+                                   f"mounting={robot.mounting!r}")
         rate = self.stream_rate(robot)
         m = rate / self.sample_rate
         if m < 1 - 1e-9 or abs(m - round(m)) > 1e-9:
