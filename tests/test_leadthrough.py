@@ -102,7 +102,7 @@ def test_the_push_shows_in_the_motor_torques():
         steady |= (peak >= 15.0) & (tr.t >= t0 + rise + 0.2) & (tr.t <= t0 + rise + hold)
     assert steady.sum() >= 10
     err = np.linalg.norm(dtau[steady] - expected[steady], axis=1) / np.linalg.norm(expected[steady], axis=1)
-    assert np.median(err) < 0.1 and err.max() < 0.5, (np.median(err), err.max())
+    assert np.median(err) < 0.02 and err.max() < 0.1, (np.median(err), err.max())  # measured 0.15 %, 0.22 %
     quiet = np.linalg.norm(tr["push_E"], axis=1) == 0
     assert np.abs(dtau[quiet]).max() < np.abs(dtau[steady]).max()  # without a push the torques nearly agree
 
