@@ -121,8 +121,10 @@ def test_bad_params_and_wrong_widths():
     with pytest.raises(ConfigError, match="rate"):
         SoftbotWindow().stream(0.0)
     tr = TRIALS[0]
-    with pytest.raises(ConfigError, match="'q' must have 6"):
+    with pytest.raises(ConfigError, match="'tau' must have 5"):  # one torque per joint of q
         SoftbotWindow().transform(Trial(tr.t, {**tr.signals, "q": tr["q"][:, :5]}, "success"))
+    with pytest.raises(ConfigError, match="'pose_B_E' must have 7"):
+        SoftbotWindow().transform(Trial(tr.t, {**tr.signals, "pose_B_E": tr["pose_B_E"][:, :6]}, "success"))
 
 
 def test_raw_row_of_one_sample_matches_raw_signals():
