@@ -39,9 +39,11 @@ def test_every_option_composes_and_builds(group, option):
     except UnsupportedError as exc:  # a robot the default task cannot use (pr2: no gripper for the peg)
         assert group == "robot" and option in str(exc) and "\n" not in str(exc), exc
     except ConfigError as exc:  # a feature reading signals the default task does not give (softbot_window:
-        # settled), or a task without failures (leadthrough) for the default train_test protocol
+        # settled), a task without failures (leadthrough) or a per-sample classifier (softbot) for
+        # the default train_test protocol
         assert (group == "feature" and f"feature {option!r} needs" in str(exc)) or \
-            (group == "task" and "no failure outcomes" in str(exc)), exc
+            (group == "task" and "no failure outcomes" in str(exc)) or \
+            (group == "detector" and "per-sample classifier" in str(exc)), exc
         assert "\n" not in str(exc), exc
     assert "protocol" in ctx.used
 

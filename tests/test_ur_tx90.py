@@ -234,12 +234,12 @@ def test_ur10e_estimates_wrench_from_currents_noisier_than_ur5e():
 
 def test_tx90_streams_at_25_hz_without_wrench():
     robot = TX90()
-    rec, sig = _record(robot, force=(0, 0, 0), n_cal=50, n_rec=250)
+    rec, sig = _record(robot, force=(0, 0, 0), n_cal=50, n_rec=1000)  # 1 s at the 1 kHz control rate
     t = sig.pop("__t__")
     assert set(sig) == {"q", "dq", "tau", "pose_B_E", "twist_B"}
     assert len(t) == 25 and np.allclose(np.diff(t), 1 / 25) and t[0] == 0.0
     assert all(v.shape[0] == 25 for v in sig.values())
-    assert np.array_equal(sig["q"], rec.q[50::10])
+    assert np.array_equal(sig["q"], rec.q[50::40])
 
 
 def test_tx90_peg_is_refused_naming_the_gripper():

@@ -7,7 +7,8 @@ samples: 60000          # streamed samples simulated (the paper's data set: 7470
 test_share: 0.2         # share of the trials held out whole (beyond the paper's 90/10 split by sample)
 architectures: [MLP4L, MLP5L, MLP6L, MLP5L_ND, LSTM1L400, LSTM2L200, LSTM2L300, LSTM5L100]  # Table I
 reference: MLP5L        # the network of Table II, Fig. 6-8, the heuristics and the online runs
-epochs: null            # epochs per learning rate for every network; null: the detector's (the paper's 40)
+epochs: null            # epochs per learning rate of the MLPs; null: the detector's (the paper's 40)
+lstm_epochs: 2          # epochs per learning rate of the LSTMs (the paper's 40: about 4 h per LSTM on 2 cores); null: epochs
 heuristics:             # Sec. III-B
   force_threshold: 0.3  # the lowered threshold on the force network's probability (default 0.5)
   vote: [5, 3]          # the buffer of the last five classifications, absolute majority 3

@@ -6,8 +6,8 @@ cart_stiffness_rot: 1000.0  # N m/rad, Cartesian rotational stiffness (estimate)
 cart_damping_ratio: 1.0  # 1, damping ratio per Cartesian axis (1 = critically damped)
 nullspace_stiffness: 20.0  # N m/rad, joint stiffness towards the start posture in the task null space
 calibration_time: 0.2  # s, unloaded standstill before a skill
-stream_rate: 25.0  # Hz, rate of the streamed signals (Softbot paper); divides the 250 Hz control cycle
-servo_bandwidth: 20.0  # Hz, natural frequency of every joint of the position servo (JointServo; estimate)
+stream_rate: 25.0  # Hz, rate of the streamed signals (Softbot paper); divides the 1 kHz control cycle
+servo_bandwidth: 50.0  # Hz, natural frequency of every joint of the position servo (JointServo; estimate)
 servo_damping_ratio: 1.0  # 1, damping ratio of the position servo's joints (1 = critically damped)
 coulomb_friction_rel: 0.02  # 1, Coulomb drive friction in the reported motor torque, share of the rated effort (estimate)
 viscous_friction_rel: 0.01  # s/rad, viscous drive friction, share of the rated effort per rad/s (estimate)

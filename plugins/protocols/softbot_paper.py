@@ -14,7 +14,10 @@ What it does:
 2. Table I: every architecture of ``architectures`` fitted on the training trials (the
    paper's schedule, or ``epochs`` per learning rate where given), the mean error across
    classes for force, direction and the combined 11-class label on the held-out trials
-   and on the network's own 10 % validation split, beside the paper's figures.
+   and on the network's own 10 % validation split, beside the paper's figures. The
+   LSTMs train ``lstm_epochs`` per learning rate (default 2): the paper's 40 would take
+   about 4 h per LSTM on 48,000 rows on a 2-core CPU (measured: LSTM1L400 about 60 s an
+   epoch per 20,000 rows, both networks), against 2-3 min for an MLP.
    ``MLP5L_ND`` is MLP5L on the feature without differences (220 inputs).
 3. Table II: the row-normalised 11 x 11 confusion matrix of the combined output of
    ``reference`` (MLP5L) on the held-out trials.
@@ -63,7 +66,6 @@ from framework.errors import ConfigError
 from framework.interfaces import Protocol
 from framework.params import in_range, integer_at_least, optional
 from plugins.detectors import softbot as softbot_mod
-from plugins.tasks import leadthrough as lt
 from plugins.tasks import leadthrough_online as online_mod
 
 log = logging.getLogger(__name__)
@@ -79,6 +81,8 @@ ARCHITECTURES = ("MLP4L", "MLP5L", "MLP6L", "MLP5L_ND", "LSTM1L400", "LSTM2L200"
 #: the paper's Fig. 9 stacking order of the key poses (its first eleven moves)
 STACK_ORDER = (1, 2, 1, 3, 4, 3, 1, 2, 1, 3, 5)
 
+#: m: the lead-through's workspace box is the task's region grown by this on every side
+WORKSPACE_MARGIN = 0.05
 DEFAULT_HEURISTICS = {"force_threshold": 0.3, "vote": [5, 3]}
 DEFAULT_ONLINE = {"points": 4, "key_poses": 5, "order": list(STACK_ORDER), "speed": 0.05, "max_time": 40.0,
                   "tolerance": 0.01}
@@ -134,6 +138,18 @@ def _csv(header, rows) -> str:
     for r in rows:
         buf.write(",".join("" if x is None else (f"{x:.4f}" if isinstance(x, float) else str(x)) for x in r) + "\n")
     return buf.getvalue()
+
+
+def _errors(det, seqs, rows=None) -> dict:
+    """Table I's errors of the fitted ``det`` on the rows of ``seqs`` (``rows``: indices
+    into their concatenation, e.g. the network's validation split ``split_``): the
+    combined output and the direction network's own class."""
+    y = np.concatenate([x.sample_labels for x in seqs])
+    p = np.concatenate([det.predict(x) for x in seqs])
+    d = np.concatenate([det.directions(x) for x in seqs])
+    if rows is not None:
+        y, p, d = y[rows], p[rows], d[rows]
+    return softbot_mod.table_errors(y, p, d)
 
 
 def _fit(job):
@@ -193,6 +209,7 @@ class SoftbotPaper(Protocol):
         "architectures": _arch_rule,
         "reference": lambda v: None if v in ARCHITECTURES else f"one of {', '.join(ARCHITECTURES)}",
         "epochs": optional(integer_at_least(1)),
+        "lstm_epochs": optional(integer_at_least(1)),
         "heuristics": _heuristics_rule,
         "online": _online_rule,
         "other": _other_rule,
@@ -200,7 +217,7 @@ class SoftbotPaper(Protocol):
     }
 
     def __init__(self, samples: int = 60000, test_share: float = 0.2, architectures: tuple = ARCHITECTURES,
-                 reference: str = "MLP5L", epochs: int | None = None, heuristics: dict = DEFAULT_HEURISTICS,
+                 reference: str = "MLP5L", epochs: int | None = None, lstm_epochs: int | None = 2, heuristics: dict = DEFAULT_HEURISTICS,
                  online: dict | None = DEFAULT_ONLINE, other: dict | None = DEFAULT_OTHER, figures: bool = True):
         self._store_params(locals())
 
@@ -229,8 +246,9 @@ class SoftbotPaper(Protocol):
 
     def _detector(self, ctx, arch):
         kw = {"arch": arch.replace("_ND", "")}
-        if self.epochs is not None:
-            kw["epochs"] = self.epochs
+        epochs = self.lstm_epochs if arch.startswith("LSTM") and self.lstm_epochs is not None else self.epochs
+        if epochs is not None:
+            kw["epochs"] = epochs
         base = ctx.build("detector") if ctx.selected("detector") == "softbot" else ctx.build("detector", "softbot")
         params = dict(base.get_params(), **kw)
         return type(base)(**params)
@@ -287,10 +305,9 @@ class SoftbotPaper(Protocol):
         for a in self.architectures:
             det, cpu = fitted[a]
             _, _, test_x = feats["nd" if a.endswith("_ND") else "d"]
-            y = np.concatenate([x.sample_labels for x in test_x])
-            p = np.concatenate([det.predict(x) for x in test_x])
-            err = softbot_mod.table_errors(y, p)
-            val = getattr(det, "validation_errors_", None) or {}
+            err = _errors(det, test_x)
+            train_x = feats["nd" if a.endswith("_ND") else "d"][1]
+            val = _errors(det, train_x, rows=det.split_)
             for k, v in err.items():
                 metrics[f"table1/{a}/{k}"] = v
             for k, v in val.items():
@@ -372,7 +389,7 @@ class SoftbotPaper(Protocol):
         panels = {}
         for net in ("force", "direction"):
             e = np.arange(1, len(h[net]["train"]) + 1)
-            panels[f"{net} network"] = {"series": {"train": (e, h[net]["train"]), "validation": (e, h[net]["val"])},
+            panels[f"{net} network"] = {"series": {"train": (e, h[net]["train"]), "validation": (e, h[net]["validation"])},
                                         "xlabel": "epoch", "ylabel": "accuracy"}
         if rocs:
             panels["force network ROC (held-out)"] = {"series": rocs, "xlabel": "false positive rate",
@@ -412,18 +429,20 @@ class SoftbotPaper(Protocol):
         cfg = self.online or DEFAULT_ONLINE
         name = tag or robot.plugin_name
         rng = np.random.default_rng([ctx.seed, 14])
-        region = self._task.region_for(robot)
+        task = self._task
+        box = np.asarray(task.region, float).reshape(2, 3)
         sim = self._backend.create(robot, seed=ctx.seed)
         out = {}
         try:
-            q0 = self._task.start_posture(robot, sim.model)
+            q0, servo = online_mod.leadthrough_servo(robot, sim.model, task.region, task.pitch_for(robot),
+                                                     sim.arm_joint_limits())
             op = online_mod.Operator(tolerance=cfg["tolerance"])
-            box = np.asarray(region, float)
             goals = [rng.uniform(box[0], box[1]) for _ in range(points)]
             keys = [rng.uniform(box[0], box[1]) for _ in range(cfg["key_poses"] if playback else 0)]
-            res = online_mod.lead_to_points(sim, robot, classifier, feature, goals + keys, q0, operator=op,
-                                            speed=cfg["speed"], max_time=cfg["max_time"], workspace=region,
-                                            seed=ctx.seed)
+            res = online_mod.lead_to_points(
+                sim, robot, classifier, feature, goals + keys, q0, operator=op, speed=cfg["speed"],
+                max_time=cfg["max_time"], workspace=box + [[-WORKSPACE_MARGIN] * 3, [WORKSPACE_MARGIN] * 3],
+                settle_speed=task.settle_speed, sample_rate=task.sample_rate, servo=servo, seed=ctx.seed)
             rows = []
             for i, r in enumerate(res):
                 kind = "point" if i < len(goals) else "key pose"
@@ -484,11 +503,9 @@ class SoftbotPaper(Protocol):
         feature = self._feature(ctx, self.reference)
         det = self._detector(ctx, self.reference)
         det.fit([feature.transform(t) for t in train])
-        det.force_threshold, det.vote = self.heuristics["force_threshold"], tuple(self.heuristics["vote"])
         test_x = [feature.transform(t) for t in test]
-        y = np.concatenate([x.sample_labels for x in test_x])
-        p = np.concatenate([det.predict(x) for x in test_x])
-        out = {f"other/{name}/{k}": v for k, v in softbot_mod.table_errors(y, p).items()}
+        out = {f"other/{name}/{k}": v for k, v in _errors(det, test_x).items()}  # as Table I: no heuristics
+        det.force_threshold, det.vote = self.heuristics["force_threshold"], tuple(self.heuristics["vote"])
         out[f"other/{name}/train_samples"] = sum(len(t) for t in train)
         if self.other["points"]:
             out.update({k.replace("online/", "other/", 1): v for k, v in

@@ -7,9 +7,12 @@ staubli_tx90_support, Stäubli's manual), CAD link masses; the centres of mass
 and inertias are *estimates* (solid cylinders). The flange frame is link_6's frame,
 0.100 m beyond the wrist centre; ``ee`` is the flange (no tool).
 
-Rates: the CS8 trajectory cycle is about 4 ms (250 Hz, the control rate simulated here;
-VAL3 manuals, rate not confirmed), and the Softbot paper streams the state at 25 Hz
-(``stream_rate``): the signals are every k-th control sample.
+Rates: the CS8 trajectory cycle is about 4 ms (250 Hz; VAL3 manuals, rate not
+confirmed), and its drives close their position loops faster than that; the control rate
+simulated here is 1 kHz, the servo's loop (an estimate: a joint PD run at the 4 ms cycle
+is stable only up to about 20 Hz of bandwidth, which left the wrist soft, 1.9 mm of give
+under 45 N at the flange; at 1 kHz the 50 Hz default gives 0.3 mm). The Softbot paper
+streams the state at 25 Hz (``stream_rate``): the signals are every k-th control sample.
 """
 from __future__ import annotations
 
@@ -46,12 +49,13 @@ class TX90(Robot):
             N m/rad.
         calibration_time: unloaded standstill before a skill, s.
         stream_rate: rate of the streamed signals, Hz (Softbot paper: 25 Hz); must divide
-            the 250 Hz control rate.
+            the 1 kHz control rate.
         servo_bandwidth, servo_damping_ratio: the joint position servo
             (framework.control.servo.JointServo) that tasks commanding joint positions run
             (``leadthrough``): natural frequency (Hz) and damping ratio of every joint.
-            An estimate: 20 Hz gives about 0.8 mm of give under 20 N at the flange;
-            the CS8's servo gains are not published.
+            An estimate: 50 Hz gives about 0.3 mm of give under 45 N at the flange at the
+            home posture (joint gains from the link inertias, which omit the motors'); 80
+            Hz oscillated at the 1 kHz cycle. The CS8's servo gains are not published.
         coulomb_friction_rel, viscous_friction_rel, friction_speed: the drive friction
             the reported motor torque carries (the engines simulate no joint friction,
             and under the stiff servo the motion is the same whether or not they do):
@@ -69,7 +73,7 @@ class TX90(Robot):
 
     plugin_name: ClassVar[str] = "tx90"
     dof: ClassVar[int] = 6
-    control_rate: ClassVar[float] = 250.0  # Hz, CS8 trajectory cycle (about 4 ms)
+    control_rate: ClassVar[float] = 1000.0  # Hz, the drives' position loop (the CS8 trajectory cycle is 4 ms)
     capabilities: ClassVar[tuple[str, ...]] = ("joint_torque", "flange_pose")
     provides: ClassVar[tuple[str, ...]] = ("q", "dq", "tau", "pose_B_E", "twist_B")
 
@@ -96,7 +100,7 @@ class TX90(Robot):
     def __init__(self, torque_noise_rel: float = 0.003, model_error: float = 0.05,
                  cart_stiffness_trans: float = 10000.0, cart_stiffness_rot: float = 1000.0,
                  cart_damping_ratio: float = 1.0, nullspace_stiffness: float = 20.0, calibration_time: float = 0.2,
-                 stream_rate: float = 25.0, servo_bandwidth: float = 20.0, servo_damping_ratio: float = 1.0,
+                 stream_rate: float = 25.0, servo_bandwidth: float = 50.0, servo_damping_ratio: float = 1.0,
                  coulomb_friction_rel: float = 0.02, viscous_friction_rel: float = 0.01, friction_speed: float = 0.02):
         self._store_params(locals())
 
@@ -105,7 +109,7 @@ class TX90(Robot):
         if k < 1 - 1e-9 or abs(k - round(k)) > 1e-9:
             raise ConfigError(
                 f"tx90: stream_rate={self.stream_rate!r} is invalid; allowed: {self.control_rate:g} Hz "
-                f"divided by a whole number (250, 125, ..., 25, ...)")
+                f"divided by a whole number (1000, 500, ..., 25, ...)")
 
     @property
     def stream_step(self) -> int:

@@ -7,7 +7,8 @@ loop (``framework.control.rollout`` under the ``JointServo``):
 
 1. the sample the robot's controller reports: its ``signals`` (motor torques with
    friction and noise, joint angles, flange pose and speed) of this cycle, and the
-   ``settled`` flag (the command at rest, the joints stopped: ``leadthrough.settled``);
+   ``settled`` flag (the command at rest and every joint slower than the task's
+   ``settle_speed``, as the ``leadthrough`` trials have it);
 2. the feature's streaming step (``softbot_window``: the 11-step window, restarted on a
    gap) and the classifier's monitor (both nets and the heuristics): a class, "no force"
    or one of the ten flange-frame directions (``leadthrough.CLASSES``);
@@ -23,9 +24,11 @@ The simulated operator (``Operator``) pushes toward a goal position: at each sam
 looks at where the flange was ``reaction`` s ago, and when the goal is farther than
 ``tolerance`` it pushes, with ``force`` N ramped over ``rise`` s, the button of the
 direction closest to the goal (the ten directions of the flange frame); it releases
-once the observed remaining distance along that direction is below half the tolerance
-or the direction no longer points at the goal (cosine below 0.5), then waits ``pause`` s
-before the next push. It is a model of a person, not of the paper's participants.
+once the remaining distance along that direction, less what it expects the flange to
+coast (the speed it saw times ``reaction`` + ``anticipation`` s), is below half the
+tolerance, or the direction no longer points at the goal (cosine below 0.5), then
+waits ``pause`` s before the next push. It is a model of a person, not of the paper's
+participants.
 
 Sample tasks (the paper's Sec. IV-C): ``lead_to_points`` (lead to each goal in turn:
 the final distance, the time taken, the refusals) and ``play_back`` (the poses recorded
@@ -41,12 +44,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from framework.control import JointServo, JointTarget, Skill, rollout, standstill_cycles
+from framework.control import JointServo, JointTarget, Skill, rollout, solve_ik, standstill_cycles
 from framework.errors import ConfigError
 from framework.geometry import min_jerk, quat_to_matrix
 from framework.interfaces import Recording
-from framework.trial import Trial
-from plugins.tasks.leadthrough import CLASSES, DIRECTIONS, SETTLED_SPEED
+from plugins.features.softbot_window import raw_row
+from plugins.tasks.leadthrough import DIRECTIONS, facing_out, servo_for, start_posture
 
 
 @dataclass
@@ -58,6 +61,7 @@ class Operator:
     tolerance: float = 0.01  # m, close enough
     reaction: float = 0.25  # s, how old the position the operator acts on is
     pause: float = 0.4  # s, between two pushes
+    anticipation: float = 0.5  # s, how far ahead the operator judges the flange's coasting
 
     def __post_init__(self):
         self.goal = None
@@ -74,14 +78,17 @@ class Operator:
         self._seen.append((t, p.copy()))
         while len(self._seen) > 1 and self._seen[1][0] <= t - self.reaction:
             del self._seen[0]
-        seen = self._seen[0][1]
+        (t_old, seen), (t_new, newest) = self._seen[0], self._seen[-1]
         to_goal = self.goal - seen
         dist = float(np.linalg.norm(to_goal))
         dirs_B = DIRECTIONS @ R_BE.T  # the ten buttons' directions in B
         if self._d:
             u = dirs_B[self._d - 1]
-            along = float(u @ to_goal)
-            if along < 0.5 * self.tolerance or along < 0.5 * dist:
+            # the way still to go along the push, less what the flange will coast: its speed
+            # (seen over the reaction time) times the reaction and the anticipation
+            v = float(u @ (newest - seen)) / (t_new - t_old) if t_new > t_old else 0.0
+            along = float(u @ to_goal) - max(v, 0.0) * (self.reaction + self.anticipation)
+            if along < 0.5 * self.tolerance or float(u @ to_goal) < 0.5 * dist:
                 self._d, self._since = 0, t
         elif dist > self.tolerance and t - self._since >= self.pause:
             self._d = int(np.argmax(dirs_B @ (to_goal / dist))) + 1
@@ -123,7 +130,7 @@ class _Lead(Skill):
     goal and the robot has settled, or after ``max_time``."""
 
     def __init__(self, sim, robot, servo, monitor, stream, operator, q0, *, speed, accel, margin, workspace,
-                 max_time, rng, log, n_pre):
+                 max_time, rng, log, n_pre, settle_speed, step):
         self.sim, self.robot, self.servo, self.monitor, self.stream = sim, robot, servo, monitor, stream
         self.op, self.speed, self.accel, self.margin = operator, speed, accel, margin
         self.box = np.asarray(workspace, float).reshape(2, 3)
@@ -133,8 +140,7 @@ class _Lead(Skill):
         self.v = np.zeros(3)  # m/s, the flange set-point's velocity (B)
         self.v_goal = np.zeros(3)
         self.lo, self.hi = (np.asarray(x, float) for x in sim.arm_joint_limits())
-        step = getattr(robot, "stream_step", 1)
-        self.step_k = max(1, int(round(robot.control_rate / 25.0))) if step == 1 else step
+        self.step_k, self.settle_speed = step, settle_speed
         self.n_pre, self.dt = n_pre, sim.timestep
         self.force = np.zeros(3)
         self.phases = [["lead", 0.0]]
@@ -151,11 +157,9 @@ class _Lead(Skill):
                         jacobian=state.J[None].copy(), calibration=slice(0, 1), record=slice(0, 1))
         sig = self.robot.signals(rec, self.sim.model, self.rng)
         sig.pop("__t__", None)
-        settled = float(not self.v.any() and np.max(np.abs(dq)) < SETTLED_SPEED)
-        sig["settled"] = np.array([[settled]])
-        if "twist_B" not in sig:
-            sig["twist_B"] = (state.J @ dq)[None]
-        row = self.stream.update(t, self.stream.raw(Trial(np.array([t]), sig, "success"))[0])
+        settled = float(not self.v.any() and np.max(np.abs(sig["dq"][0])) < self.settle_speed)
+        speed = float(np.linalg.norm((state.J @ dq)[:3]))
+        row = self.stream.update(t, raw_row(sig["tau"][0], sig["q"][0], sig["pose_B_E"][0], settled, speed))
         d = self.monitor.classify(t, row)
         self.log.cost.append(time.process_time() - c0)
         self.log.decided.append(d)
@@ -225,28 +229,38 @@ class _Lead(Skill):
 
 def lead_to_points(sim, robot, classifier, feature, goals, q0, *, operator: Operator | None = None,
                    speed: float = 0.05, accel: float = 0.5, margin: float = 0.05, workspace=None,
-                   max_time: float = 60.0, seed: int = 0) -> list[dict]:
+                   max_time: float = 60.0, settle_speed: float = 0.01, sample_rate: float = 25.0,
+                   servo: JointServo | None = None, seed: int = 0) -> list[dict]:
     """Lead the flange of ``robot`` on ``sim`` from ``q0`` to each of ``goals`` (m, B) in
     turn with the fitted ``classifier`` (a SampleClassifier on ``feature``'s rows, the
-    ``softbot_window`` feature with its ``stream``). One dict per goal: the goal, the
+    ``softbot_window`` feature with its ``stream``), sampling at ``sample_rate`` Hz (the
+    rate the classifier was trained at). ``servo``: the JointServo (default: gains at
+    ``q0``; ``leadthrough_servo`` gives the task's); ``workspace`` ((2, 3) m in B, lower
+    and upper corner) the box the flange may not leave. One dict per goal: the goal, the
     final position and distance (m), the time taken (s; None if not reached within
-    ``max_time``), the refusals, and the run's per-sample log (``LeadLog.arrays``)."""
+    ``max_time``), the refusals, the posture reached (rad) and the run's per-sample log
+    (``LeadLog.arrays``)."""
     if speed <= 0 or accel <= 0:
         raise ConfigError(f"lead-through: speed and accel must be positive (got {speed}, {accel})")
-    box = np.asarray(workspace if workspace is not None else [[-np.inf] * 3, [np.inf] * 3], float)
+    step = int(round(robot.control_rate / sample_rate))
+    if step < 1 or abs(step * sample_rate - robot.control_rate) > 1e-6:
+        raise ConfigError(f"lead-through: sample_rate={sample_rate!r} Hz must divide robot {robot.plugin_name!r}'s "
+                          f"control rate {robot.control_rate:g} Hz")
+    box = np.asarray(workspace if workspace is not None else [[-np.inf] * 3, [np.inf] * 3], float).reshape(2, 3)
     rng = np.random.default_rng(seed)
     op = operator or Operator()
-    servo = JointServo(robot, sim.model, q0)
+    servo = servo or JointServo(robot, sim.model, q0)
     sim.reset(np.asarray(q0, float))
     q_start = np.asarray(q0, float)
+    n_pre = standstill_cycles(robot, sim.timestep, 0.0)[0]
     out = []
     for g in goals:
         op.set_goal(g)
         log = LeadLog()
-        monitor, stream = classifier.monitor(), feature.stream(rate=1.0 / (sim.timestep * _stream_step(robot)))
-        n_pre = standstill_cycles(robot, sim.timestep, 0.0)[0]
+        monitor, stream = classifier.monitor(), feature.stream(rate=sample_rate, dof=robot.dof)
         skill = _Lead(sim, robot, servo, monitor, stream, op, q_start, speed=speed, accel=accel, margin=margin,
-                      workspace=box, max_time=max_time, rng=rng, log=log, n_pre=n_pre)
+                      workspace=box, max_time=max_time, rng=rng, log=log, n_pre=n_pre, settle_speed=settle_speed,
+                      step=step)
         rollout(sim, robot, servo, skill, settle_time=0.0)
         q_start = skill.q_cmd.copy()
         p = np.asarray(log.position[-1]) if log.position else sim.pose()[:3]
@@ -256,10 +270,20 @@ def lead_to_points(sim, robot, classifier, feature, goals, q0, *, operator: Oper
     return out
 
 
-def _stream_step(robot) -> int:
-    """Control cycles per streamed sample: the robot's own stream, else 25 Hz."""
-    step = getattr(robot, "stream_step", None)
-    return int(step) if step else max(1, int(round(robot.control_rate / 25.0)))
+def leadthrough_servo(robot, model, region, pitch: float, limits) -> tuple[np.ndarray, JointServo]:
+    """(start posture, JointServo) of an online lead-through in ``region`` (the
+    ``leadthrough`` task's box (x_min, y_min, z_min, x_max, y_max, z_max), m in B)
+    facing out at ``pitch``: the start posture at the region's centre
+    (``leadthrough.start_posture``) and the task's servo (``leadthrough.servo_for``) over
+    it and the region's eight corners, so the gains stay stable wherever the operator
+    leads the arm."""
+    q0 = start_posture(robot, model, region, pitch, limits)
+    box = np.asarray(region, float)
+    postures = [q0]
+    for corner in np.array(np.meshgrid(*zip(box[:3], box[3:]))).reshape(3, -1).T:
+        postures.append(solve_ik(model, np.concatenate((corner, facing_out(pitch))), q0, q0, limits=limits,
+                                 tol=1e-7, iters=100))
+    return q0, servo_for(robot, model, postures)
 
 
 class _Move(Skill):
