@@ -23,6 +23,15 @@ DETECTOR_ARTIFACT = "model/detector.pkl"
 FEATURE_ARTIFACT = "model/feature.pkl"
 
 
+def csv_text(header, rows) -> str:
+    """A CSV table: the ``header`` names, then one line per row; floats with 4 decimals,
+    None as an empty cell, anything else as ``str``. The paper protocols' result tables."""
+    lines = [",".join(header)]
+    for r in rows:
+        lines.append(",".join("" if x is None else (f"{x:.4f}" if isinstance(x, float) else str(x)) for x in r))
+    return "\n".join(lines) + "\n"
+
+
 def flatten(d: Any, prefix: str = "") -> dict[str, Any]:
     out: dict[str, Any] = {}
     if isinstance(d, dict):
@@ -174,6 +183,10 @@ class Tracker:
     def log_text(self, text: str, name: str) -> None:
         if self.enabled:
             self.mlflow.log_text(text, name)
+
+    def log_table(self, header, rows, name: str) -> None:
+        """A CSV table (``csv_text``) as the artifact ``name`` (e.g. results/table1.csv)."""
+        self.log_text(csv_text(header, rows), name)
 
     def log_model(self, detector, feature=None) -> None:
         """Pickle the fitted detector (and the fitted feature that feeds it) under model/."""

@@ -58,7 +58,6 @@ levering); SSIM across classes 0.54-0.76, within a class 0.83-0.96.
 """
 from __future__ import annotations
 
-import io
 import logging
 import time
 from collections import Counter
@@ -224,14 +223,6 @@ def _pair_means(fps, labels, classes, width: int) -> tuple[np.ndarray, np.ndarra
     return out, S
 
 
-def _csv(header, rows) -> str:
-    buf = io.StringIO()
-    buf.write(",".join(header) + "\n")
-    for r in rows:
-        buf.write(",".join("" if x is None else (f"{x:.4f}" if isinstance(x, float) else str(x)) for x in r) + "\n")
-    return buf.getvalue()
-
-
 class CITRPaper(Protocol):
     """The CITR paper's evaluation on simulated executions (module docstring)."""
 
@@ -386,8 +377,8 @@ class CITRPaper(Protocol):
                 for b in range(len(classes)):
                     if np.isfinite(table[a, b]):
                         (within if a == b else across).append(table[a, b])
-            ctx.tracker.log_text(_csv(["class"] + classes, [[c] + [float(x) for x in table[a]]
-                                                           for a, c in enumerate(classes)]),
+            ctx.tracker.log_table(["class"] + classes, [[c] + [float(x) for x in table[a]]
+                                                           for a, c in enumerate(classes)],
                                  f"results/table2_{gname}.csv")
             if self.figures:
                 from framework.plotting import heatmap_figure
@@ -456,8 +447,8 @@ class CITRPaper(Protocol):
             feat = ctx.build("feature", "citr", **self._feature_params).fit([tr for _, tr in angles])
             fps = [citr_mod.fingerprint(citr_mod.invariant(feat.stack(tr)[1])) for _, tr in angles]
             table3, _ = _pair_means(fps, [n for n, _ in angles], conds, self.fingerprint_width)
-            ctx.tracker.log_text(_csv(["condition"] + conds, [[c] + [float(x) for x in table3[i]]
-                                                             for i, c in enumerate(conds)]), "results/table3.csv")
+            ctx.tracker.log_table(["condition"] + conds, [[c] + [float(x) for x in table3[i]]
+                                                             for i, c in enumerate(conds)], "results/table3.csv")
             vals = table3[np.isfinite(table3)]
             metrics["table3_ssim_min"], metrics["table3_ssim_max"] = float(vals.min()), float(vals.max())
             if self.figures:
@@ -466,17 +457,17 @@ class CITRPaper(Protocol):
                                      title="mean SSIM across contact angles (Table III)", vmax=1.0)
                 ctx.tracker.log_figure(fig, "figures/table3.png")
                 _close(fig)
-        ctx.tracker.log_text(_csv(["group", "class", "paper class", "raw (as recorded)", "raw mean", "raw std",
+        ctx.tracker.log_table(["group", "class", "paper class", "raw (as recorded)", "raw mean", "raw std",
                                    "raw min", "raw max", "invariant mean", "invariant std", "paper invariant"],
-                                  rows_acc), "results/accuracy.csv")
-        ctx.tracker.log_text(_csv(["group", "class", "robot", "task", "seed", "samples", "duration s"], rows_trials),
+                                  rows_acc, "results/accuracy.csv")
+        ctx.tracker.log_table(["group", "class", "robot", "task", "seed", "samples", "duration s"], rows_trials,
                              "results/trials.csv")
         if rows_mount:
-            ctx.tracker.log_text(_csv(["group", "mounting", "class", "trials", "raw (table test)", "raw",
-                                       "invariant (table test)", "invariant", "invariant vote"], rows_mount),
+            ctx.tracker.log_table(["group", "mounting", "class", "trials", "raw (table test)", "raw",
+                                       "invariant (table test)", "invariant", "invariant vote"], rows_mount,
                                  "results/mounting.csv")
         if left_out:
-            ctx.tracker.log_text(_csv(["group", "class", "robot", "seed", "why"], left_out), "results/left_out.csv")
+            ctx.tracker.log_table(["group", "class", "robot", "seed", "why"], left_out, "results/left_out.csv")
         self._rows_acc, self._left_out, self._rows_mount = rows_acc, left_out, rows_mount
         metrics["wall_s"] = time.perf_counter() - t0
         return metrics

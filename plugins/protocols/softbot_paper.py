@@ -55,7 +55,6 @@ The paper's Table I (mean error across classes; the simulation is not tuned to t
 from __future__ import annotations
 
 import copy
-import io
 import logging
 import math
 import time
@@ -130,14 +129,6 @@ def _other_rule(v):
     ok = isinstance(v["robot"], str) and isinstance(v["samples"], int) and v["samples"] >= 100 \
         and isinstance(v["points"], int) and v["points"] >= 0
     return None if ok else msg
-
-
-def _csv(header, rows) -> str:
-    buf = io.StringIO()
-    buf.write(",".join(header) + "\n")
-    for r in rows:
-        buf.write(",".join("" if x is None else (f"{x:.4f}" if isinstance(x, float) else str(x)) for x in r) + "\n")
-    return buf.getvalue()
 
 
 def _errors(det, seqs, rows=None) -> dict:
@@ -317,9 +308,9 @@ class SoftbotPaper(Protocol):
                                                    for k in ("force", "direction", "combined"))
             rows.append([a, err["force"], err["direction"], err["combined"], val.get("force"), val.get("direction"),
                          val.get("combined"), *paper, cpu])
-        ctx.tracker.log_text(_csv(["architecture", "force", "direction", "combined", "val_force", "val_direction",
+        ctx.tracker.log_table(["architecture", "force", "direction", "combined", "val_force", "val_direction",
                                    "val_combined", "paper_force", "paper_direction", "paper_combined", "fit_cpu_s"],
-                                  rows), "results/table1.csv")
+                                  rows, "results/table1.csv")
         ref, _ = fitted[self.reference]
         feature, _, test_x = feats["nd" if self.reference.endswith("_ND") else "d"]
         y = np.concatenate([x.sample_labels for x in test_x])
@@ -328,8 +319,8 @@ class SoftbotPaper(Protocol):
         p = np.concatenate([ref.predict(x) for x in test_x])
         conf = softbot_mod.confusion(y, p, len(classes))
         share = conf / np.maximum(conf.sum(axis=1, keepdims=True), 1)
-        ctx.tracker.log_text(_csv(["true \\ output"] + classes, [[c] + [float(v) for v in r]
-                                                                 for c, r in zip(classes, share)]),
+        ctx.tracker.log_table(["true \\ output"] + classes, [[c] + [float(v) for v in r]
+                                                                 for c, r in zip(classes, share)],
                              "results/table2.csv")
         # -- Fig. 6: training curves and the force network's ROC
         from sklearn.metrics import roc_auc_score, roc_curve
@@ -361,8 +352,8 @@ class SoftbotPaper(Protocol):
                           lag["false_push_rate"]])
             if name == "both":
                 best = det
-        ctx.tracker.log_text(_csv(["variant", "force_threshold", "vote", "force", "direction", "combined",
-                                   "lag_median_s", "lag_p90_s", "missed", "false_push_rate"], hrows),
+        ctx.tracker.log_table(["variant", "force_threshold", "vote", "force", "direction", "combined",
+                                   "lag_median_s", "lag_p90_s", "missed", "false_push_rate"], hrows,
                              "results/heuristics.csv")
         if self.figures and ctx.figures:
             self._figures(ctx, ref, best, classes, conf, rocs, test, test_x)
@@ -372,7 +363,7 @@ class SoftbotPaper(Protocol):
         # -- another servo arm
         if self.other:
             metrics.update(self._other(ctx))
-        ctx.tracker.log_text(_csv(["what", "value"], [[k, float(v)] for k, v in sorted(metrics.items())]),
+        ctx.tracker.log_table(["what", "value"], [[k, float(v)] for k, v in sorted(metrics.items())],
                              "results/metrics.csv")
         return metrics
 
@@ -466,8 +457,8 @@ class SoftbotPaper(Protocol):
                 pb = online_mod.play_back(sim, robot, recorded, cfg["order"])
                 out[f"online/{name}/playback_max_error"] = pb["max_error"]
                 rows += [[name, "playback", k, "", "", "", e, "", ""] for k, e in zip(pb["order"], pb["errors"])]
-            ctx.tracker.log_text(_csv(["robot", "what", "index", "x", "y", "z", "distance_m", "time_s", "refusals"],
-                                      rows), f"results/online_{name}.csv")
+            ctx.tracker.log_table(["robot", "what", "index", "x", "y", "z", "distance_m", "time_s", "refusals"],
+                                      rows, f"results/online_{name}.csv")
             if self.figures and ctx.figures and res:
                 self._online_figure(ctx, res, name)
         finally:
