@@ -37,7 +37,7 @@ What it does:
    point, refusals), then to ``key_poses`` poses whose reached postures are recorded and
    played back in ``order`` (the paper's Fig. 9 stacking order; the TX90 here has no
    gripper, so the disks are not simulated: the playback's arrival errors are); the
-   per-sample cost of the monitoring step (signals, feature, both networks, heuristics).
+   per-sample cost (CPU) of the monitoring step (raw row, window, both networks, heuristics).
 8. Another servo arm (``other``): the same task, feature and reference network on
    ``other.robot`` (the Franka commanded in joint positions, its stream decimated to
    25 Hz): Table I's errors on its held-out trials and ``other.points`` online leads.

@@ -8,7 +8,10 @@ loop (``framework.control.rollout`` under the ``JointServo``):
 1. the sample the robot's controller reports: its ``signals`` (motor torques with
    friction and noise, joint angles, flange pose and speed) of this cycle, and the
    ``settled`` flag (the command at rest and every joint slower than the task's
-   ``settle_speed``, as the ``leadthrough`` trials have it);
+   ``settle_speed``, as the ``leadthrough`` trials have it). Each sample's reading is
+   drawn on its own (``robot.signals`` of that one cycle): a robot whose sensor model
+   draws a constant offset per trial (the Franka's torque bias, 0.2 N m) gets it redrawn
+   every sample, extra noise of that size; the TX90's model has none;
 2. the feature's streaming step (``softbot_window``: the 11-step window, restarted on a
    gap) and the classifier's monitor (both nets and the heuristics): a class, "no force"
    or one of the ten flange-frame directions (``leadthrough.CLASSES``);
@@ -106,7 +109,7 @@ class Operator:
 class LeadLog:
     """Per streamed sample of a lead-through run: time (s), flange position (m, B), the
     operator's push (class and force N, B), the classifier's class, the cost of the
-    sample's monitoring step (signals, feature, both nets, heuristics; s of CPU), and
+    sample's monitoring step (raw row, window, both nets, heuristics; s of CPU), and
     the refusals (time, reason)."""
 
     t: list = field(default_factory=list)
@@ -150,7 +153,6 @@ class _Lead(Skill):
 
     def _sample(self, t, state) -> None:
         """The streamed sample at ``t``: what the robot reports, the monitor's class."""
-        c0 = time.process_time()
         tau = self.servo.torque(state, self.target)
         q, dq = state.q.copy(), state.dq.copy()
         rec = Recording(dt=self.dt, q=q[None], dq=dq[None], tau_cmd=tau[None].copy(), pose=state.pose[None].copy(),
@@ -159,6 +161,7 @@ class _Lead(Skill):
         sig.pop("__t__", None)
         settled = float(not self.v.any() and np.max(np.abs(sig["dq"][0])) < self.settle_speed)
         speed = float(np.linalg.norm((state.J @ dq)[:3]))
+        c0 = time.process_time()  # the monitoring step: raw row, window, both nets, heuristics
         row = self.stream.update(t, raw_row(sig["tau"][0], sig["q"][0], sig["pose_B_E"][0], settled, speed))
         d = self.monitor.classify(t, row)
         self.log.cost.append(time.process_time() - c0)
