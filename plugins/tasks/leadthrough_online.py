@@ -19,7 +19,8 @@ loop (``framework.control.rollout`` under the ``JointServo``):
    at ``speed`` (m/s) along d turned into B by the flange's orientation now, its
    orientation held, reaching that speed within ``accel`` (m/s^2); otherwise it comes to
    rest at the same deceleration. The joint set-point follows by resolved rates on the
-   model (damped least squares). A step that would take a joint within ``margin`` of its
+   model (damped least squares; the model's Jacobian and pose renewed every
+   ``RATE_EVERY`` cycles). A step that would take a joint within ``margin`` of its
    limit or the flange out of the ``workspace`` box is refused: the robot holds (its
    velocity set to zero at once) and the refusal is recorded with the reason.
 
@@ -53,6 +54,13 @@ from framework.geometry import min_jerk, quat_to_matrix
 from framework.interfaces import Recording
 from plugins.features.softbot_window import raw_row
 from plugins.tasks.leadthrough import DIRECTIONS, facing_out, servo_for, start_posture
+
+
+#: control cycles between two evaluations of the model's Jacobian and flange pose in the
+#: lead-through law (between them J is held and the position integrated: at 0.05 m/s and
+#: 1 kHz, 10 cycles move the flange 0.5 mm; the model's fk costs about 70 µs and J 6 µs, as
+#: much as the rest of a cycle)
+RATE_EVERY = 10
 
 
 @dataclass
@@ -150,6 +158,7 @@ class _Lead(Skill):
         self.done_at = None
         self._refusing = False
         self._rest_since = None
+        self._J, self._JJt, self._p, self._cycle = None, None, None, 0
 
     def _sample(self, t, state) -> None:
         """The streamed sample at ``t``: what the robot reports, the monitor's class."""
@@ -205,12 +214,16 @@ class _Lead(Skill):
         if not self.v.any():
             self.dq_cmd[:] = 0.0
             return
-        model = self.sim.model
-        J = model.jacobian(self.q_cmd)
+        self._cycle += 1
+        if self._J is None or self._cycle % RATE_EVERY == 0:  # the model's J and pose every few cycles
+            model = self.sim.model
+            self._J = model.jacobian(self.q_cmd)
+            self._JJt = self._J @ self._J.T + 1e-6 * np.eye(6)
+            self._p = model.fk(self.q_cmd)[:3]
         twist = np.concatenate((self.v, np.zeros(3)))
-        dq = J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(6), twist)
+        dq = self._J.T @ np.linalg.solve(self._JJt, twist)
         q_next = self.q_cmd + dq * self.dt
-        p_next = model.fk(q_next)[:3]
+        p_next = self._p + self.v * self.dt
         why = None
         near_limit = (q_next < self.lo + self.margin) | (q_next > self.hi - self.margin)
         if near_limit.any():
@@ -228,6 +241,7 @@ class _Lead(Skill):
         self._refusing = False
         self.q_cmd[:] = q_next
         self.dq_cmd[:] = dq
+        self._p = p_next
 
 
 def lead_to_points(sim, robot, classifier, feature, goals, q0, *, operator: Operator | None = None,
