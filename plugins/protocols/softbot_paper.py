@@ -134,12 +134,15 @@ def _other_rule(v):
 def _errors(det, seqs, rows=None) -> dict:
     """Table I's errors of the fitted ``det`` on the rows of ``seqs`` (``rows``: indices
     into their concatenation, e.g. the network's validation split ``split_``): the
-    combined output and the direction network's own class."""
+    combined output (force threshold, no vote) and the direction network's own class.
+    The networks run once per row (an LSTM's forward pass is the costly part)."""
+    X = np.concatenate([x.values for x in seqs])
     y = np.concatenate([x.sample_labels for x in seqs])
-    p = np.concatenate([det.predict(x) for x in seqs])
-    d = np.concatenate([det.directions(x) for x in seqs])
     if rows is not None:
-        y, p, d = y[rows], p[rows], d[rows]
+        X, y = X[rows], y[rows]
+    p_force, p_dir = det.net_outputs(X)
+    d = 1 + np.argmax(p_dir, axis=1)
+    p = np.where(p_force > det.force_threshold, d, 0)
     return softbot_mod.table_errors(y, p, d)
 
 
