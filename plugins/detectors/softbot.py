@@ -173,8 +173,11 @@ def _sigmoid(x):
 def _lstm_forward(net: dict, X: np.ndarray) -> np.ndarray:
     steps, width, H = net["steps"], net["width"], net["units"]
     seq = X.reshape(X.shape[0], steps, width)
+    n = X.shape[0]
     for Wih, Whh, b in net["layers"]:
-        pre = seq @ Wih + b  # (N, T, 4H), PyTorch's gate order i, f, g, o
+        # (N, T, 4H), PyTorch's gate order i, f, g, o: one 2-D product (a batched 3-D matmul
+        # runs one small BLAS call per row, minutes on a held-out set)
+        pre = (seq.reshape(n * steps, -1) @ Wih).reshape(n, steps, -1) + b
         h = np.zeros((X.shape[0], H))
         c = np.zeros((X.shape[0], H))
         out = np.empty((X.shape[0], steps, H))
