@@ -124,3 +124,11 @@ def test_training_without_force_samples_is_refused(lead):
              for s in train[:2]]
     with pytest.raises(ConfigError, match="with and without force"):
         Softbot(epochs=1).fit(quiet)
+
+
+def test_the_weights_kept_are_the_best_validation_epochs(lead):
+    _, _, model = lead
+    for net in ("force", "direction"):
+        val = model.history_[net]["validation"]
+        e = model.best_epoch_[net]
+        assert 1 <= e <= len(val) and val[e - 1] == max(val)

@@ -122,7 +122,12 @@ def _module(kind: str, layers: int, units: int, n_in: int, n_out: int, steps: in
 
 def _train(build, X, y, Xv, yv, rates, epochs, batch_size, seed):
     """Fit ``build()`` by cross-entropy with SGD (momentum 0.9) over the learning rates,
-    ``epochs`` each; returns (weights as float64 arrays, history)."""
+    ``epochs`` each; returns (weights as float64 arrays, history, epoch). The weights are
+    those of the epoch with the best validation accuracy (``epoch``, 1-based; the last
+    epoch's without validation rows): at the paper's first rate, 0.1, the
+    direction net of MLP5L reached 0.98 training accuracy on simulated lead-through data
+    and then diverged to chance (0.13 validation accuracy after 40 epochs), so the last
+    epoch's weights would report a collapse the schedule had passed through."""
     with _torch_state(seed) as torch:
         net = build()
         gen = torch.Generator().manual_seed(seed)
@@ -131,6 +136,7 @@ def _train(build, X, y, Xv, yv, rates, epochs, batch_size, seed):
         opt = torch.optim.SGD(net.parameters(), lr=float(rates[0]), momentum=0.9)
         loss_fn = torch.nn.CrossEntropyLoss()
         hist = {"train": [], "validation": []}
+        best = None  # (validation accuracy, epoch, weights) of the best epoch
         for rate in rates:
             for group in opt.param_groups:
                 group["lr"] = float(rate)
@@ -151,8 +157,10 @@ def _train(build, X, y, Xv, yv, rates, epochs, batch_size, seed):
                 with torch.no_grad():
                     val = float((net(Xvt).argmax(1) == yvt).float().mean()) if len(Xvt) else float("nan")
                 hist["validation"].append(val)
-        weights = {k: v.detach().double().numpy().copy() for k, v in net.state_dict().items()}
-    return weights, hist
+                if best is None or not val <= best[0]:  # better, or NaN (no validation rows): the last
+                    best = (val, len(hist["validation"]), {k: v.detach().double().numpy().copy()
+                                                            for k, v in net.state_dict().items()})
+    return best[2], hist, best[1]
 
 
 # -- inference (numpy) ----------------------------------------------------------------------
@@ -230,7 +238,9 @@ class Softbot(SampleClassifier):
 
     Fitted: ``classes_``; ``mean_``, ``std_`` of the inputs; ``weights_`` (per net the
     trained parameters, numpy float64, PyTorch names); ``steps_``, ``width_`` (an LSTM's
-    reading of a row); ``split_`` (the validation row indices); ``history_``.
+    reading of a row); ``split_`` (the validation row indices); ``history_``;
+    ``best_epoch_`` (per net the epoch whose weights were kept: the best validation
+    accuracy).
     """
 
     param_rules = {"arch": _arch_rule, "learning_rates": _rates_rule, "epochs": integer_at_least(1),
@@ -273,21 +283,22 @@ class Softbot(SampleClassifier):
         std = X[train].std(axis=0)
         std[std < 1e-12] = 1.0
         Z = (X - mean) / std
-        nets, hist = {}, {}
+        nets, hist, best = {}, {}, {}
         n_dir = len(classes) - 1
         for name, rows_t, rows_v, target, n_out in (
                 ("force", train, val, force.astype(np.int64), 2),
                 ("direction", train[force[train]], val[force[val]], y - 1, n_dir)):
-            w, h = _train(lambda: _module(kind, layers, units, Z.shape[1], n_out, steps, width),
+            w, h, e = _train(lambda: _module(kind, layers, units, Z.shape[1], n_out, steps, width),
                           Z[rows_t], target[rows_t], Z[rows_v], target[rows_v], self.learning_rates, self.epochs,
                           self.batch_size, self.seed)
-            nets[name], hist[name] = w, h
+            nets[name], hist[name], best[name] = w, h, e
         self.classes_ = tuple(classes)
         self.mean_, self.std_ = mean, std
         self.steps_, self.width_ = steps, width
         self.split_ = val
         self.weights_ = nets
         self.history_ = hist
+        self.best_epoch_ = best
         self._nets = None
         return self
 
