@@ -24,3 +24,12 @@ def cli(tmp_path):
         return run_cli(list(args), tmp_path, env)
     call.cwd = tmp_path
     return call
+
+
+def mlflow_runs(cwd):
+    """(client, runs oldest first) of the MLflow store ``run_cli`` made in ``cwd``."""
+    import mlflow
+
+    client = mlflow.tracking.MlflowClient(tracking_uri=f"sqlite:///{cwd}/mlflow.db")
+    exp = client.get_experiment_by_name("framework")
+    return client, client.search_runs([exp.experiment_id], order_by=["attributes.start_time ASC"])

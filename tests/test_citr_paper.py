@@ -1,6 +1,7 @@
 """The CITR paper protocol, shrunk: two classes of two robots each, a few rotations."""
 import numpy as np
 import pytest
+from conftest import mlflow_runs
 
 SHORT = "sweep_time:0.4,press_time:0.2,hold_time:0.1,settle_time:0.1"
 # two classes of peg work: a gentle press with a wide sweep, a firm one with a narrow sweep
@@ -15,21 +16,13 @@ SMALL = ["experiment=citr_paper",
          "protocol.mounting_study={mountings:[wall],count:1}"]
 
 
-def _runs(cwd):
-    import mlflow
-
-    client = mlflow.tracking.MlflowClient(tracking_uri=f"sqlite:///{cwd}/mlflow.db")
-    exp = client.get_experiment_by_name("framework")
-    return client, client.search_runs([exp.experiment_id])
-
-
 def test_protocol_logs_tables_figures_and_accuracies(tmp_path):
     from conftest import run_cli
 
     r = run_cli(SMALL, tmp_path)
     assert r.returncode == 0, r.stderr[-3000:]
     assert "CITR paper" in r.stdout and "SSIM across classes" in r.stdout
-    client, runs = _runs(tmp_path)
+    client, runs = mlflow_runs(tmp_path)
     run = next(x for x in runs if x.data.tags.get("protocol") == "citr_paper")
     assert run.info.status == "FINISHED"
     m = run.data.metrics

@@ -5,14 +5,7 @@ from pathlib import Path
 import pytest
 
 from framework.trial import Trial
-
-
-def _runs(cwd):
-    import mlflow
-
-    client = mlflow.tracking.MlflowClient(tracking_uri=f"sqlite:///{cwd}/mlflow.db")
-    exp = client.get_experiment_by_name("framework")
-    return client, client.search_runs([exp.experiment_id], order_by=["attributes.start_time ASC"])
+from conftest import mlflow_runs
 
 
 def _one_line_error(r, *needles):
@@ -38,7 +31,7 @@ def test_run_prints_a_summary_and_records_mlflow(first_run):
     out = r.stdout
     for text in ("missed failures", "false alarms", "judged failure", "no_peg", "mlflow run", "simulated"):
         assert text in out, out
-    client, runs = _runs(cwd)
+    client, runs = mlflow_runs(cwd)
     assert len(runs) == 1
     run = runs[0]
     assert run.info.status == "FINISHED"
@@ -60,7 +53,7 @@ def test_second_run_reuses_the_cached_trials(first_run):
     r = run_cli(["experiment=smoke", "detector.k=3"], cwd)
     assert r.returncode == 0, r.stderr[-3000:]
     assert "simulated 0, from cache" in r.stdout
-    _, runs = _runs(cwd)
+    _, runs = mlflow_runs(cwd)
     assert [x.data.params["detector.k"] for x in runs[-2:]] == ["4.0", "3"]
 
 
@@ -115,7 +108,7 @@ def test_multirun_sweep_makes_child_runs_of_one_parent(first_run):
     cwd, _ = first_run
     r = run_cli(["-m", "experiment=smoke", "detector.l=5,10", "figures=false"], cwd)
     assert r.returncode == 0, r.stderr[-3000:]
-    client, runs = _runs(cwd)
+    client, runs = mlflow_runs(cwd)
     children = [x for x in runs if "mlflow.parentRunId" in x.data.tags and x.data.params.get("detector.l") in ("5", "10")]
     assert len(children) == 2 and len({c.data.tags["mlflow.parentRunId"] for c in children}) == 1
     parent = client.get_run(children[0].data.tags["mlflow.parentRunId"])

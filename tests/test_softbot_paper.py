@@ -8,18 +8,11 @@ import pytest
 
 from framework.interfaces import FeatureSeq
 from plugins.protocols.softbot_paper import detection, push_episodes
+from conftest import mlflow_runs
 
 SMALL = ["experiment=softbot_paper", "protocol.samples=900", "task.duration=12", "protocol.architectures=[MLP5L,MLP5L_ND]",
          "protocol.epochs=2", "detector.batch_size=64", "protocol.online={points:1,key_poses:2,order:[1,2,1],"
          "speed:0.05,max_time:6.0,tolerance:0.01}", "protocol.other={robot:franka,samples:300,points:0}"]
-
-
-def _runs(cwd):
-    import mlflow
-
-    client = mlflow.tracking.MlflowClient(tracking_uri=f"sqlite:///{cwd}/mlflow.db")
-    exp = client.get_experiment_by_name("framework")
-    return client, client.search_runs([exp.experiment_id])
 
 
 def test_protocol_logs_tables_figures_and_metrics(tmp_path):
@@ -28,7 +21,7 @@ def test_protocol_logs_tables_figures_and_metrics(tmp_path):
     r = run_cli(SMALL, tmp_path)
     assert r.returncode == 0, r.stderr[-3000:]
     assert "MLP5L" in r.stdout and "paper" in r.stdout
-    client, runs = _runs(tmp_path)
+    client, runs = mlflow_runs(tmp_path)
     run = next(x for x in runs if x.data.tags.get("protocol") == "softbot_paper")
     assert run.info.status == "FINISHED"
     m = run.data.metrics
