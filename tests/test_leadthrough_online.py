@@ -58,6 +58,12 @@ def test_operator_and_law_reach_a_goal(setup):
     assert set(np.unique(log["pushed"])) - {0}  # the operator pushed, in some direction
     assert len(clf.rows) == len(log["t"]) and np.allclose(np.diff(log["t"]), 1 / 25)
     assert np.all(log["cost"] >= 0)
+    # each sample reports the torque the servo applied in its cycle (not the previous
+    # cycle's set-point: moving at 0.05 m/s that differs by kp dq dt, tens of N m)
+    n = len(log["tau_applied"])
+    assert n >= len(log["t"]) - 1
+    assert np.abs(log["tau"][:n] - log["tau_applied"]).max() < 1e-9
+    assert np.abs(log["tau"]).max() > 1.0
 
 
 def test_leaving_the_workspace_is_refused_and_the_robot_holds(setup):

@@ -117,8 +117,9 @@ class Operator:
 class LeadLog:
     """Per streamed sample of a lead-through run: time (s), flange position (m, B), the
     operator's push (class and force N, B), the classifier's class, the cost of the
-    sample's monitoring step (raw row, window, both nets, heuristics; s of CPU), and
-    the refusals (time, reason)."""
+    sample's monitoring step (raw row, window, both nets, heuristics; s of CPU), the
+    servo's torque of the sample's cycle before the robot's sensor model (N m), and the
+    refusals (time, reason)."""
 
     t: list = field(default_factory=list)
     position: list = field(default_factory=list)
@@ -126,12 +127,13 @@ class LeadLog:
     force: list = field(default_factory=list)
     decided: list = field(default_factory=list)
     cost: list = field(default_factory=list)
+    tau: list = field(default_factory=list)
     refusals: list = field(default_factory=list)
 
     def arrays(self) -> dict:
         return {"t": np.array(self.t), "position": np.array(self.position).reshape(-1, 3),
                 "pushed": np.array(self.pushed, int), "force": np.array(self.force).reshape(-1, 3),
-                "decided": np.array(self.decided, int), "cost": np.array(self.cost)}
+                "decided": np.array(self.decided, int), "cost": np.array(self.cost), "tau": np.array(self.tau)}
 
 
 class _Lead(Skill):
@@ -163,6 +165,7 @@ class _Lead(Skill):
     def _sample(self, t, state) -> None:
         """The streamed sample at ``t``: what the robot reports, the monitor's class."""
         tau = self.servo.torque(state, self.target)
+        self.log.tau.append(tau.copy())
         q, dq = state.q.copy(), state.dq.copy()
         rec = Recording(dt=self.dt, q=q[None], dq=dq[None], tau_cmd=tau[None].copy(), pose=state.pose[None].copy(),
                         jacobian=state.J[None].copy(), calibration=slice(0, 1), record=slice(0, 1))
@@ -183,11 +186,17 @@ class _Lead(Skill):
             return self.target
         j = k - self.n_pre
         p = state.pose[:3]
-        if j % self.step_k == 0:
+        sample = j % self.step_k == 0
+        if sample:
             R = quat_to_matrix(state.pose[3:])
             pushed, self.force = self.op.step(t, p, R, self.step_k * self.dt)
             self.log.t.append(t), self.log.position.append(p.copy()), self.log.pushed.append(pushed)
             self.log.force.append(self.force.copy())
+        # the set-point of this cycle first: the sample reports the torque the servo applies
+        # now (a stale set-point would show kp dq dt, at 0.05 m/s 18 N m on the TX90's
+        # shoulder, more than a 25 N push's 11 N m); its class steers from the next cycle
+        self._move(t)
+        if sample:
             self._sample(t, state)
             near = np.linalg.norm(self.op.goal - p) < self.op.tolerance
             if near and not pushed and not self.v.any():
@@ -201,7 +210,6 @@ class _Lead(Skill):
                 return None
         if self.force.any():
             self.sim.apply_external_force(self.force)
-        self._move(t)
         return self.target
 
     def _move(self, t) -> None:
@@ -256,7 +264,8 @@ def lead_to_points(sim, robot, classifier, feature, goals, q0, *, operator: Oper
     and upper corner) the box the flange may not leave. One dict per goal: the goal, the
     final position and distance (m), the time taken (s; None if not reached within
     ``max_time``), the refusals, the posture reached (rad) and the run's per-sample log
-    (``LeadLog.arrays``)."""
+    (``LeadLog.arrays``, with ``tau_applied``: the torques the rollout applied in the
+    sampled cycles, N m; none in the sample that ended the lead)."""
     if speed <= 0 or accel <= 0:
         raise ConfigError(f"lead-through: speed and accel must be positive (got {speed}, {accel})")
     step = int(round(robot.control_rate / sample_rate))
@@ -278,12 +287,13 @@ def lead_to_points(sim, robot, classifier, feature, goals, q0, *, operator: Oper
         skill = _Lead(sim, robot, servo, monitor, stream, op, q_start, speed=speed, accel=accel, margin=margin,
                       workspace=box, max_time=max_time, rng=rng, log=log, n_pre=n_pre, settle_speed=settle_speed,
                       step=step)
-        rollout(sim, robot, servo, skill, settle_time=0.0)
+        rec = rollout(sim, robot, servo, skill, settle_time=0.0)
+        applied = rec.tau_cmd[rec.record][::step][:len(log.t)]
         q_start = skill.q_cmd.copy()
         p = np.asarray(log.position[-1]) if log.position else sim.pose()[:3]
         out.append({"goal": np.asarray(g, float), "final": p, "distance": float(np.linalg.norm(p - g)),
                     "time": skill.done_at, "refusals": list(log.refusals), "q": sim.state()[0].copy(),
-                    "log": log.arrays()})
+                    "log": log.arrays() | {"tau_applied": applied}})
     return out
 
 
