@@ -3,9 +3,12 @@ numpy, the fused and the plain cycle giving the same torques, and a push on a he
 TX90 showing in the motor torques as J^T F while the flange barely moves."""
 import numpy as np
 import pytest
+import scipy.linalg
 
 from framework.control import JointServo, JointTarget, Skill, rollout
+from framework.control.servo import MAX_DAMPING_STEP
 from framework.registry import load_plugins
+from plugins.tasks.leadthrough import start_posture
 
 
 def _plugin(kind, name):
@@ -33,7 +36,12 @@ def test_servo_law_is_the_equation():
         ctl = JointServo(robot, sim.model, q0)
         M = sim.model.mass_matrix(q0)
         w = 2 * np.pi * robot.servo_bandwidth
-        assert np.allclose(ctl.kp, w * w * np.diag(M)) and np.allclose(ctl.kd, 2 * robot.servo_damping_ratio * w * np.diag(M))
+        s = ctl.scaled  # the bandwidth lowered by the coupled modes' damping step, the damping ratio kept
+        assert 0.5 < s <= 1.0
+        assert np.allclose(ctl.kp, s * s * w * w * np.diag(M))
+        assert np.allclose(ctl.kd, s * 2 * robot.servo_damping_ratio * w * np.diag(M))
+        step = scipy.linalg.eigh(np.diag(ctl.kd), M, eigvals_only=True)[-1] / robot.control_rate
+        assert step <= MAX_DAMPING_STEP + 1e-9
         rng = np.random.default_rng(0)
         q, dq, b = q0 + rng.normal(0, 0.01, 6), rng.normal(0, 0.1, 6), rng.normal(0, 5, 6)
         qd, dqd = q0, rng.normal(0, 0.05, 6)
@@ -76,3 +84,24 @@ def test_fused_and_plain_cycles_agree():
         runs.append(rec.tau_cmd)
         sim.close()
     assert np.allclose(runs[0], runs[1], rtol=0, atol=1e-9)
+
+
+def test_a_franka_held_by_the_servo_stays_still():
+    """The Franka's nearly aligned axes (1 and 3, 5 and 7): with each joint's gains from
+    its own inertia the mode turning two of them against each other took more than its
+    velocity away each cycle and the held arm chattered (torques swinging 9-15 N m);
+    bounded by its damping step it holds still."""
+    robot = _plugin("robot", "franka")
+    sim = _plugin("backend", "pybullet").create(robot, seed=0)
+    try:
+        # facing out in front of it, the lead-through's start (its wrist tilted down 0.6 rad)
+        q0 = start_posture(robot, sim.model, pitch=0.6, limits=sim.arm_joint_limits())
+        sim.reset(q0)
+        servo = JointServo(robot, sim.model, q0)
+        assert servo.scaled < 0.6  # the diagonal gains at the Franka's 20 Hz: a damping step over 2
+        rec = rollout(sim, robot, servo, _Hold(sim, q0, [5.0, 0.0, -5.0]), settle_time=0.1, duration=1.5)
+        tau = rec.tau_cmd[rec.record][-500:]
+        assert np.abs(tau - tau.mean(axis=0)).max() < 0.2, np.ptp(tau, axis=0)
+        assert np.abs(rec.dq[rec.record][-500:]).max() < 1e-3
+    finally:
+        sim.close()

@@ -45,7 +45,9 @@ What it does:
 Metrics: ``table1/<arch>/<force|direction|combined>`` (held-out), ``table1_val/...``,
 ``heuristics/<variant>/<error|lag_median|lag_p90|missed|false_push_rate>``,
 ``roc_auc/<overall|moving|static>``, ``online/<robot>/distance_max|time_mean|reached``,
-``online/playback_max_error``, ``online/step_cost_median_ms``, ``other/<robot>/...``.
+``online/<robot>/agreement|false_push|push_as_none`` (the output against the simulated
+operator's push, per sample: the share equal, the share of its no-push samples called
+a push, of its push samples called none), ``online/playback_max_error``, ``online/step_cost_median_ms``, ``other/<robot>/...``.
 Files: ``results/table1.csv`` (ours beside the paper's), ``results/table2.csv``,
 ``results/heuristics.csv``, ``results/online.csv``, ``figures/table2.png``,
 ``figures/fig6.png``, ``figures/fig7.png``, ``figures/online.png``.
@@ -455,6 +457,14 @@ class SoftbotPaper(Protocol):
                 out[f"online/{name}/step_cost_median_ms"] = float(np.median(costs) * 1e3)
                 out[f"online/{name}/step_cost_p99_ms"] = float(np.percentile(costs, 99) * 1e3)
             out[f"online/{name}/refusals"] = sum(len(r["refusals"]) for r in res)
+            if res:  # the classifier's output against the operator's push, sample by sample
+                pushed = np.concatenate([r["log"]["pushed"] for r in res])
+                decided = np.concatenate([r["log"]["decided"] for r in res])
+                out[f"online/{name}/agreement"] = float(np.mean(pushed == decided))
+                if (pushed == 0).any():
+                    out[f"online/{name}/false_push"] = float(np.mean(decided[pushed == 0] != 0))
+                if (pushed != 0).any():
+                    out[f"online/{name}/push_as_none"] = float(np.mean(decided[pushed != 0] == 0))
             if playback and keys:
                 recorded = [r["q"] for r in res[len(goals):]]
                 pb = online_mod.play_back(sim, robot, recorded, cfg["order"])

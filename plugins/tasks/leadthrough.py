@@ -182,13 +182,7 @@ def servo_for(robot, model, postures) -> JointServo:
     at the centre and joint 1 chattered at 5 rad/s, saturated, within 3 mrad of its
     set-point)."""
     postures = [np.asarray(q, float) for q in postures]
-    servo = JointServo(robot, model, postures[0])
-    for q in postures[1:]:
-        other = JointServo(robot, model, q)
-        np.minimum(servo.kp, other.kp, out=servo.kp)
-        np.minimum(servo.kd, other.kd, out=servo.kd)
-    servo.gains[0], servo.gains[1] = servo.kp, servo.kd
-    return servo
+    return JointServo(robot, model, postures[0], postures=postures[1:])
 
 
 class _Plan:
@@ -294,6 +288,8 @@ class LeadThroughTask(Task):
     __doc__ = __doc__
 
     plugin_name: ClassVar[str] = "leadthrough"
+    #: 1: the servo's gains bounded by its coupled modes' damping step (framework.control.servo)
+    version: ClassVar[int] = 1
     outcomes: ClassVar[tuple[str, ...]] = ("success",)
     #: rigid servo arms with joint torques the servo holds (PR2 and Baxter are compliant arms)
     robots: ClassVar[tuple[str, ...]] = ("tx90", "ur5e", "franka")
