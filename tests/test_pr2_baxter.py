@@ -215,6 +215,18 @@ def test_baxter_sensor_is_quantised_and_held_at_its_stream_rate():
     assert np.all(f[0:5] == f[0]) and not np.all(f[5] == f[4])
 
 
+def test_baxter_reports_the_end_point_velocity():
+    robot = Baxter()
+    n = 60
+    rec = _recording(robot, n, np.zeros((n, 6)))
+    rng = np.random.default_rng(1)
+    rec.jacobian[:] = rng.normal(size=(n, 6, 7))
+    rec.dq[:] = rng.normal(size=(n, 7))
+    out = robot.signals(rec, None, np.random.default_rng(0))
+    want = np.einsum("nij,nj->ni", rec.jacobian[20:], rec.dq[20:])
+    assert out["twist_B"].shape == (40, 6) and np.allclose(out["twist_B"], want)
+
+
 def test_taxels_keep_the_force_and_put_it_under_the_contact():
     size, grid = (0.016, 0.028), (4, 7)
     area = size[0] / 4 * size[1] / 7

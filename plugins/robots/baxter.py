@@ -120,7 +120,9 @@ class Baxter(Robot):
     Signals: q, dq, pose_B_E (the grasp point between the pads), ft_E (raw sensor
     reading in the sensor frame, which has the grasp point's axes; quantised to the FT
     300's 0.01 N and 0.001 N m: its stream sends force x 100 and moment x 1000 as
-    integers, manual 4.4.2), wrench_B (see ``plugins.robots.estimation.wrist_ft_signals``) and,
+    integers, manual 4.4.2), wrench_B (see ``plugins.robots.estimation.wrist_ft_signals``),
+    twist_B (the grasp point's linear then angular velocity in B, m/s and rad/s, J dq: the
+    end-point velocity Baxter's ``EndpointState`` reports) and,
     when the recording carries the pads' contacts, tactile_left and tactile_right
     (N, 28) pressures, Pa, ordered as ``taxels`` orders them. Without contact data
     (``rec.extra["contacts"]``, see ``tactile``) the tactile signals are omitted.
@@ -132,7 +134,8 @@ class Baxter(Robot):
     #: Hz, the FT 300's stream rate
     ft_rate: ClassVar[float] = 100.0
     capabilities: ClassVar[tuple[str, ...]] = ("gripper", "wrist_ft", "flange_ft", "tactile")
-    provides: ClassVar[tuple[str, ...]] = ("q", "dq", "pose_B_E", "ft_E", "wrench_B", "tactile_left", "tactile_right")
+    provides: ClassVar[tuple[str, ...]] = ("q", "dq", "pose_B_E", "twist_B", "ft_E", "wrench_B", "tactile_left",
+                                            "tactile_right")
 
     arm_joints: ClassVar[tuple[str, ...]] = _BAXTER["arm_joints"]
     #: both open with positive values (the right finger's package axis is flipped)
@@ -205,6 +208,8 @@ class Baxter(Robot):
     def signals(self, rec: Recording, model, rng: np.random.Generator) -> dict[str, np.ndarray]:
         out = wrist_ft_signals(self, rec, rng, cutoff=self.estimate_cutoff, step=np.array([0.01] * 3 + [0.001] * 3),
                                hold=max(1, round(self.control_rate / self.ft_rate)))
+        r = rec.record
+        out["twist_B"] = np.einsum("nij,nj->ni", rec.jacobian[r], rec.dq[r])
         contacts = (getattr(rec, "extra", None) or {}).get("contacts", {})
         if all(link in contacts for link in self.pads.values()):
             for name, link in self.pads.items():
