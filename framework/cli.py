@@ -59,14 +59,31 @@ def help_text() -> str:
 _OVERRIDE = re.compile(r"^[+~]{0,2}(?P<group>[a-z_]+)(@[\w.]+)?=(?P<value>[^=]*)$")
 
 
+def config_dirs(argv: list[str]) -> list[Path]:
+    """The user's config folders of Hydra's ``--config-dir`` / ``-cd`` flags (``--config-dir
+    DIR`` or ``--config-dir=DIR``): their groups' YAML files are options too."""
+    out = []
+    for i, arg in enumerate(argv):
+        for flag in ("--config-dir", "-cd"):
+            if arg == flag and i + 1 < len(argv):
+                out.append(Path(argv[i + 1]))
+            elif arg.startswith(flag + "="):
+                out.append(Path(arg.split("=", 1)[1]))
+    return out
+
+
 def check_overrides(argv: list[str]) -> None:
     """Unknown options of a config group: one line naming what is available."""
+    extra = config_dirs(argv)
+    for d in extra:
+        if not d.is_dir():
+            _fail(f"--config-dir {str(d)!r} is not a folder")
     for arg in argv:
         m = _OVERRIDE.match(arg)
         if not m or m["group"] not in GROUPS:
             continue
         values = [v for v in m["value"].split(",") if v] if "," in m["value"] else [m["value"]]
-        known = registry.options(m["group"], CONF_DIR)
+        known = sorted(set().union(*(registry.options(m["group"], d) for d in [CONF_DIR, *extra])))
         for value in values:
             if value in ("null", "") or value.startswith(("choice(", "range(", "glob(")):
                 continue

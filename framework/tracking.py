@@ -12,6 +12,7 @@ import contextlib
 import logging
 import os
 import pickle
+import re
 import signal
 import tempfile
 from pathlib import Path
@@ -32,9 +33,17 @@ def csv_text(header, rows) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: what an MLflow param name may hold
+_PARAM_NAME = re.compile(r"^[\w\-. :/]+$")
+
+
 def flatten(d: Any, prefix: str = "") -> dict[str, Any]:
+    """Nested dicts and lists as ``a.b.c`` keys. A dict with a key MLflow cannot take in
+    a param name (a regular expression of ``dataset.label_map``) stays one value."""
     out: dict[str, Any] = {}
-    if isinstance(d, dict):
+    if isinstance(d, dict) and not all(_PARAM_NAME.match(str(k)) for k in d):
+        out[prefix[:-1]] = d
+    elif isinstance(d, dict):
         for k, v in d.items():
             out.update(flatten(v, f"{prefix}{k}."))
     elif isinstance(d, (list, tuple)) and any(isinstance(v, (dict, list, tuple)) for v in d):

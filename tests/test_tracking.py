@@ -27,6 +27,9 @@ def _status(uri, run_id):
 
 def test_flatten():
     assert flatten({"a": {"b": 1, "c": [1, 2]}, "d": None}) == {"a.b": 1, "a.c": [1, 2], "d": None}
+    # regular expressions as keys (a dataset's label_map) are not param names: one value
+    assert flatten({"label_map": {"^ok$": "success"}, "topics": {"/a/b": "x"}}) == {
+        "label_map": {"^ok$": "success"}, "topics./a/b": "x"}
 
 
 def test_finished_run_logs_config_and_a_loadable_detector(store):

@@ -611,14 +611,50 @@ def _short(msgtype: str) -> str:
     return msgtype.split("/")[-1]
 
 
+#: geometry messages read as flat vectors: attribute groups in order (a Pose: position then
+#: orientation x y z w; a Twist: linear then angular; a Wrench: force then torque)
+_GROUPS = (("position", "orientation"), ("linear", "angular"), ("force", "torque"))
+
+
+def field_values(msg, path: str) -> list[float]:
+    """The numbers at ``path`` (dotted attribute names, e.g. ``twist`` or
+    ``pose.position``) of a deserialised message: a number gives one value, a Vector3 or
+    Point three, a Quaternion four (x y z w), a Pose seven, a Twist or Wrench six (linear
+    or force first), an array its elements. KeyError names the first missing field."""
+    obj = msg
+    for name in path.split("."):
+        if not hasattr(obj, name):
+            fields = [f for f in getattr(type(obj), "__dataclass_fields__", {}) if not f.startswith("_")]
+            raise KeyError(f"no field {name!r} in {path!r} (fields there: {', '.join(fields) or 'none'})")
+        obj = getattr(obj, name)
+    return _flatten(obj, path)
+
+
+def _flatten(obj, path: str) -> list[float]:
+    if isinstance(obj, (bool, int, float, np.integer, np.floating)):
+        return [float(obj)]
+    if isinstance(obj, np.ndarray) or isinstance(obj, (list, tuple)):
+        return [float(x) for x in np.asarray(obj, float).ravel()]
+    for group in _GROUPS:
+        if all(hasattr(obj, g) for g in group):
+            return [x for g in group for x in _flatten(getattr(obj, g), path)]
+    if all(hasattr(obj, c) for c in "xyz"):
+        return [float(obj.x), float(obj.y), float(obj.z)] + ([float(obj.w)] if hasattr(obj, "w") else [])
+    raise KeyError(f"field {path!r} is a {type(obj).__name__}, not numbers (name a numeric field inside it)")
+
+
 def read_rosbag(path: Path, topics: dict | None, stamp: str, rate_tolerance: float | None) -> Record:
     """One bag (a ROS 1 ``.bag`` file or a ROS 2 bag folder): the chosen topics of
     type WrenchStamped (-> force then torque), JointState (-> position, velocity,
     effort) and PoseStamped (-> position + quaternion), joined on time.
 
     ``topics`` maps topic -> signal name (a list of up to three names for a
-    JointState; null drops a field); None takes every topic of a supported type under
-    its default name. ``stamp`` ``header`` uses the messages' header stamps,
+    JointState; null drops a field), or, for a message of any type, a map of signal name
+    -> field path (``field_values``; e.g. a ``baxter_core_msgs/EndpointState`` topic as
+    ``{pose_B_E: pose, twist_B: twist}``); None takes every topic of a supported type
+    under its default name. Message types are read from the definitions the bag stores
+    (a ROS 1 bag always does), else from ROS 2 Humble's; a type found in neither is
+    reported with its topic. ``stamp`` ``header`` uses the messages' header stamps,
     ``receive`` the bag's record times."""
     try:
         from rosbags.highlevel import AnyReader
@@ -648,24 +684,44 @@ def read_rosbag(path: Path, topics: dict | None, stamp: str, rate_tolerance: flo
                 if topic not in by_topic:
                     raise BadFile(f"has no topic {topic!r} (topics: {available})")
                 typ = by_topic[topic].msgtype
-                if typ not in BAG_DEFAULTS:
-                    raise BadFile(f"topic {topic!r} is a {typ}; supported: WrenchStamped, JointState, PoseStamped")
+                if typ not in BAG_DEFAULTS and not isinstance(names, dict):
+                    raise BadFile(f"topic {topic!r} is a {typ}; supported by name: WrenchStamped, JointState, "
+                                  "PoseStamped; any type with a map of signal -> field path, e.g. {twist_B: twist}")
                 chosen[topic] = BAG_DEFAULTS[typ] if names is None else names
+        undefined = [t for t in chosen if by_topic[t].msgtype not in reader.typestore.types]
+        if undefined:
+            t = undefined[0]
+            raise BadFile(f"topic {t}: message type {by_topic[t].msgtype} is defined neither in the bag nor in "
+                          "ROS 2 Humble's packages")
         conns = [by_topic[t] for t in chosen]
         stamps: dict[str, list[int]] = {t: [] for t in chosen}
         values: dict[str, list] = {t: [] for t in chosen}
         frames: dict[str, str] = {}
         joint_names: dict[str, list[str]] = {}
         for conn, t_rec, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
+            try:
+                msg = reader.deserialize(raw, conn.msgtype)
+            except Exception as exc:  # rosbags' own error types
+                raise BadFile(f"topic {conn.topic}: message {len(values[conn.topic])} does not deserialise as "
+                              f"{conn.msgtype} ({str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__})"
+                              ) from None
             topic = conn.topic
-            frames.setdefault(topic, msg.header.frame_id)
+            header = getattr(msg, "header", None)
+            frames.setdefault(topic, header.frame_id if header is not None else "")
             if stamp == "header":
-                st = msg.header.stamp
-                stamps[topic].append(int(st.sec) * 1_000_000_000 + int(st.nanosec))
+                if header is None:
+                    raise BadFile(f"topic {topic}: {_short(conn.msgtype)} messages have no header; "
+                                  "set dataset.stamp=receive")
+                stamps[topic].append(int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec))
             else:
                 stamps[topic].append(int(t_rec))
-            values[topic].append(_message_values(conn.msgtype, msg, topic, len(values[topic]), joint_names))
+            if isinstance(chosen[topic], dict):
+                try:
+                    values[topic].append([field_values(msg, path) for path in chosen[topic].values()])
+                except KeyError as exc:
+                    raise BadFile(f"topic {topic} ({_short(conn.msgtype)}): {exc.args[0]}") from None
+            else:
+                values[topic].append(_message_values(conn.msgtype, msg, topic, len(values[topic]), joint_names))
     finally:
         reader.close()
 
@@ -681,8 +737,19 @@ def read_rosbag(path: Path, topics: dict | None, stamp: str, rate_tolerance: flo
     for topic, names in chosen.items():
         t = (np.array(stamps[topic], dtype=np.int64) - origin) * 1e-9
         rate = check_time(t, rate_tolerance, where=f"topic {topic}")
-        v = np.array(values[topic], dtype=float)
         sigs = {}
+        if isinstance(names, dict):
+            for k, sig in enumerate(names):
+                try:
+                    part = np.array([m[k] for m in values[topic]], dtype=float)
+                except ValueError:
+                    raise BadFile(f"topic {topic}: field {names[sig]!r} changes its length between messages") from None
+                if names[sig].split(".")[-1] in ("pose", "orientation") and part.shape[1] in (4, 7):
+                    part[:, -4:] = continuous_quaternions(part[:, -4:])
+                sigs[sig] = part
+            sources.append(Source(topic, t, sigs, rate))
+            continue
+        v = np.array(values[topic], dtype=float)
         if by_topic[topic].msgtype == JOINTS:
             names = [names] if isinstance(names, str) else list(names)
             for k, sig in enumerate(names[:3]):

@@ -155,10 +155,13 @@ class Recorded(Dataset):
             for topic, names in self.topics.items():
                 ok = names is None or isinstance(names, str) or (
                     isinstance(names, (list, tuple)) and 0 < len(names) <= 3
-                    and all(n is None or isinstance(n, str) for n in names))
+                    and all(n is None or isinstance(n, str) for n in names)) or (
+                    isinstance(names, dict) and len(names) > 0
+                    and all(isinstance(k, str) and k and isinstance(v, str) and v for k, v in names.items()))
                 if not ok:
                     raise ConfigError(f"{w}: topics[{topic!r}]={names!r} is invalid; allowed: a signal name, "
-                                      "or for a JointState a list of up to 3 names [position, velocity, effort]")
+                                      "for a JointState a list of up to 3 names [position, velocity, effort], "
+                                      "or for any message a map of signal name -> field path, e.g. {twist_B: twist}")
         specs = self._file_specs()
         if self.format == "folder" and not specs:
             raise ConfigError(f"{w}: format folder needs files: a map of file-name glob -> "
