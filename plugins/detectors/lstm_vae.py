@@ -175,6 +175,48 @@ def _gate_major(a: np.ndarray, H: int) -> list[np.ndarray]:
     return [a[..., g * H:(g + 1) * H] for g in range(4)]
 
 
+def _gate_scale(H: int) -> np.ndarray:
+    """Factor of each gate block [i f g o] of H units: 2 for the cell gate, so that one exp
+    gives every gate (tanh(x) = 2σ(2x) − 1), 1 for the others."""
+    scale = np.ones(4 * H)
+    scale[2 * H:3 * H] = 2.0
+    return scale
+
+
+def lstm_layer_numpy(w: dict, name: str, layer: int = 0) -> dict:
+    """One layer of the trained torch ``nn.LSTM`` ``name`` (weights ``w`` as numpy arrays)
+    in the negated form ``lstm_cell`` reads: input weights ``Wx`` (f, 4H), recurrent
+    weights ``Wh`` (H, 4H) and bias ``b`` (4H,), each multiplied by −1 (by −2 in the cell
+    gate's columns)."""
+    Wih, Whh = w[f"{name}.weight_ih_l{layer}"], w[f"{name}.weight_hh_l{layer}"]
+    H = Whh.shape[1]
+    scale = -_gate_scale(H)
+    b = w[f"{name}.bias_ih_l{layer}"] + w[f"{name}.bias_hh_l{layer}"]
+    return {"H": H, "Wx": scale * Wih.T, "Wh": scale * Whh.T, "b": scale * b}
+
+
+def lstm_cell(g: np.ndarray, c: np.ndarray, H: int) -> tuple[np.ndarray, np.ndarray]:
+    """One LSTM step in numpy from the negated, cell-gate-doubled pre-activations g (4H,)
+    of the gates [i f g o] (see ``lstm_layer_numpy``) and the cell state c: (h, c)."""
+    a = 1.0 / (1.0 + np.exp(g))
+    c = a[H:2 * H] * c + a[:H] * (2.0 * a[2 * H:3 * H] - 1.0)
+    return a[3 * H:] * np.tanh(c), c
+
+
+def lstm_run(layer: dict, x: np.ndarray, h: np.ndarray | None = None, c: np.ndarray | None = None):
+    """A numpy LSTM layer (``lstm_layer_numpy``) over the sequence x (T, f) from the state
+    (h, c) (zeros when None): (outputs (T, H), final h, final c)."""
+    H = layer["H"]
+    h = np.zeros(H) if h is None else h
+    c = np.zeros(H) if c is None else c
+    xp = x @ layer["Wx"] + layer["b"]
+    out = np.empty((len(x), H))
+    for s in range(len(x)):
+        h, c = lstm_cell(xp[s] + h @ layer["Wh"], c, H)
+        out[s] = h
+    return out, h, c
+
+
 def _fuse_lstm_vae(w: dict, latent: int) -> dict:
     """The encoder and decoder LSTMs as one LSTM of 2H units, the decoder one step behind
     (it reads µ_z of the encoder's previous output), so each step is one set of numpy
@@ -190,8 +232,7 @@ def _fuse_lstm_vae(w: dict, latent: int) -> dict:
     zero = np.zeros((H, H))
     top = np.hstack([m for g in range(4) for m in (enc_h[g], enc_to_dec[g])])
     bottom = np.hstack([m for g in range(4) for m in (zero, dec_h[g])])
-    scale = np.ones(8 * H)
-    scale[4 * H:6 * H] = 2.0
+    scale = _gate_scale(2 * H)
     Wx = _gate_major(w["enc.weight_ih_l0"].T, H)
     bx = _gate_major(w["enc.bias_ih_l0"] + w["enc.bias_hh_l0"], H)
     bdec = _gate_major(bmu @ Wd.T + bd, H)
@@ -214,10 +255,7 @@ def _score_fused_lstm_vae(p: dict, x: np.ndarray) -> float:
     h = np.zeros(H2)
     c = np.zeros(H2)
     for s in range(T + 1):
-        g = (xp[s] if s < T else p["b"]) + h @ p["W"]
-        a = 1.0 / (1.0 + np.exp(g))
-        c = a[H2:2 * H2] * c + a[:H2] * (2.0 * a[2 * H2:3 * H2] - 1.0)
-        h = a[3 * H2:] * np.tanh(c)
+        h, c = lstm_cell((xp[s] if s < T else p["b"]) + h @ p["W"], c, H2)
         if s == 0:  # the decoder starts one step later, from a zero state
             h[H2 // 2:] = 0.0
             c[H2 // 2:] = 0.0
