@@ -34,6 +34,8 @@ CHEAPER = {
     ("detector", "hmm"): {"n_components": 4, "n_iter": 20},
     ("detector", "lstm_vae"): {"hidden": 16, "epochs": 4},
     ("detector", "omnianomaly"): {"hidden": 16, "flows": 2, "epochs": 4},
+    ("detector", "dagmm"): {"hidden": 16, "epochs": 6},
+    ("detector", "lstm_dagmm"): {"hidden": 8, "epochs": 6},
     ("detector", "softbot"): {"epochs": 2, "batch_size": 64},
     ("task", "door"): {"speed": 0.1, "open_angle": 30 * DEG, "collision_angle_range": (6 * DEG, 18 * DEG)},
     ("task", "leadthrough"): {"duration": 2.0},
