@@ -122,3 +122,10 @@ def test_energy_far_in_the_tail_stays_finite():
 def test_invalid_parameters_are_refused(cls, param, value):
     with pytest.raises(ConfigError, match=f"{param}={value!r} is invalid; allowed: "):
         cls(**{param: value}).fit(synthetic_sequences(2, seed=1))
+
+
+def test_a_singular_batch_covariance_is_reported():
+    z = torch.zeros(5, 2, dtype=torch.float64)
+    phi, mu, sigma = mixture_parameters(torch.full((5, 1), 1.0, dtype=torch.float64), z)
+    with pytest.raises(ConfigError, match="not positive definite with ridge=-1.0"):
+        sample_energy_torch(z, phi, mu, sigma, -1.0)

@@ -88,7 +88,11 @@ def sample_energy_torch(z, phi, mu, sigma, ridge: float):
     import torch
     d = z.shape[-1]
     cov = sigma + ridge * torch.eye(d, dtype=sigma.dtype)
-    L = torch.linalg.cholesky(cov)
+    L, info = torch.linalg.cholesky_ex(cov)
+    if bool((info != 0).any()) or not bool(torch.isfinite(cov).all()):
+        raise ConfigError(f"DAGMM: a mixture covariance of a training batch is not positive definite with "
+                          f"ridge={ridge} (training diverged or z collapsed); use a larger ridge or a lower "
+                          "learning_rate")
     diff = (z[:, None, :] - mu[None]).unsqueeze(-1)  # (N, K, d, 1)
     y = torch.linalg.solve_triangular(L.unsqueeze(0).expand(len(z), -1, -1, -1), diff, upper=False).squeeze(-1)
     log_det = 2.0 * torch.log(torch.diagonal(L, dim1=-2, dim2=-1)).sum(-1)
@@ -150,7 +154,7 @@ def fit_mixture(gamma: np.ndarray, z: np.ndarray, ridge: float) -> dict:
     try:
         L = np.linalg.cholesky(cov)
     except np.linalg.LinAlgError:
-        raise ConfigError(f"dagmm: a mixture covariance is not positive definite even with ridge={ridge}; "
+        raise ConfigError(f"DAGMM: a mixture covariance is not positive definite even with ridge={ridge}; "
                           "use a larger ridge") from None
     L_inv = np.linalg.inv(L)
     log_det = 2.0 * np.log(np.diagonal(L, axis1=-2, axis2=-1)).sum(-1)
