@@ -26,7 +26,7 @@ import numpy as np
 
 from plugins.detectors.dagmm import (GMM_RULES, DAGMMBase, dagmm_loss, estimation_module,
                                      reconstruction_features)
-from plugins.detectors.lstm_vae import TORCH_RULES, lstm_params, lstm_run
+from plugins.detectors.lstm_vae import TORCH_RULES, lstm_layer_numpy, lstm_run
 from plugins.detectors.windows import THRESHOLD_RULES, WINDOW_RULES
 
 
@@ -85,14 +85,14 @@ class LSTMDAGMMDetector(DAGMMBase):
                                   self.lambda_energy, self.lambda_cov, self.ridge)
 
     def _fuse(self, weights: dict) -> dict:
-        return {"enc": lstm_params(weights, "enc"), "dec": lstm_params(weights, "dec"),
+        return {"enc": lstm_layer_numpy(weights, "enc"), "dec": lstm_layer_numpy(weights, "dec"),
                 "out_W": weights["dec_out.weight"].T.copy(), "out_b": weights["dec_out.bias"]}
 
     @staticmethod
     def _z(p: dict, x: np.ndarray) -> np.ndarray:
         enc, dec = p["enc"], p["dec"]
-        z_c = lstm_run(enc, x @ enc["Wx"] + enc["b"])[-1]
-        d = lstm_run(dec, np.broadcast_to(z_c @ dec["Wx"] + dec["b"], (len(x), 4 * dec["H"])))
+        z_c = lstm_run(enc, x)[1]  # the encoder's final hidden state
+        d = lstm_run(dec, np.broadcast_to(z_c, (len(x), len(z_c))))[0]  # the decoder reads z_c at every step
         rec = (d @ p["out_W"] + p["out_b"]).reshape(-1)
         flat = x.reshape(-1)
         return np.concatenate([z_c, reconstruction_features(flat, rec)])

@@ -262,32 +262,3 @@ def _score_fused_lstm_vae(p: dict, x: np.ndarray) -> float:
     out = h[H2 // 2:] @ p["out_W"] + p["out_b"]
     mu, logvar = out[:f], np.clip(out[f:], LOGVAR_MIN, LOGVAR_MAX)
     return float(0.5 * ((x[-1] - mu) ** 2 / np.exp(logvar) + logvar + LOG_2PI).sum())
-
-
-# -- a plain LSTM in numpy (shared by detectors with a single-layer torch nn.LSTM) -------
-def lstm_params(w: dict, prefix: str) -> dict:
-    """The weights of the single-layer torch ``nn.LSTM`` stored under ``prefix`` (e.g.
-    "enc") in the state dict w, arranged for ``lstm_run``: gate-major columns [i f g o]
-    (torch's order), negated, and the cell gate's doubled, so one exp gives every gate, as
-    in the fused LSTM-VAE step: σ(x) = 1 / (1 + e^-x) and tanh(x) = 2σ(2x) − 1."""
-    H = w[f"{prefix}.weight_hh_l0"].shape[1]
-    scale = np.ones(4 * H)
-    scale[2 * H:3 * H] = 2.0
-    return {"H": H, "Wx": -scale * w[f"{prefix}.weight_ih_l0"].T, "W": -scale * w[f"{prefix}.weight_hh_l0"].T,
-            "b": -scale * (w[f"{prefix}.bias_ih_l0"] + w[f"{prefix}.bias_hh_l0"])}
-
-
-def lstm_run(p: dict, xp: np.ndarray) -> np.ndarray:
-    """Hidden states (T, H) of the LSTM ``p`` (from ``lstm_params``) from a zero state, given
-    the input part of its gates per step, xp = x @ p["Wx"] + p["b"] (T, 4H): the caller
-    computes it once for a whole window, or once for an input repeated at every step."""
-    H = p["H"]
-    h = np.zeros(H)
-    c = np.zeros(H)
-    out = np.empty((len(xp), H))
-    for s in range(len(xp)):
-        a = 1.0 / (1.0 + np.exp(xp[s] + h @ p["W"]))
-        c = a[H:2 * H] * c + a[:H] * (2.0 * a[2 * H:3 * H] - 1.0)
-        h = a[3 * H:] * np.tanh(c)
-        out[s] = h
-    return out
