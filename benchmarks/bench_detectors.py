@@ -1,5 +1,5 @@
 """Fit time and streaming update time of every detector (TPEM and the window baselines,
-dagmm and lstm_dagmm included),
+the kitting comparison's ae, slstm, lstm_ed, dagmm and lstm_dagmm included),
 with default parameters, on toy skill-frame sequences at 1 kHz.
 
 Fit: 20 successful 5-s trials (the supervised svm also gets 20 failed ones). Streaming:
@@ -16,18 +16,22 @@ import numpy as np
 import torch
 
 from framework.testing import synthetic_sequences
+from plugins.detectors.ae import AEDetector
 from plugins.detectors.dagmm import DAGMMDetector
 from plugins.detectors.hmm import HMMDetector
 from plugins.detectors.lstm_dagmm import LSTMDAGMMDetector
+from plugins.detectors.lstm_ed import LSTMEDDetector
 from plugins.detectors.lstm_vae import LSTMVAEDetector
 from plugins.detectors.ocsvm import OCSVMDetector
 from plugins.detectors.omnianomaly import OmniAnomalyDetector
+from plugins.detectors.slstm import SLSTMDetector
 from plugins.detectors.svm import SVMDetector
 from plugins.detectors.tpem import TPEM
 
 DETECTORS = {"tpem": TPEM, "svm": SVMDetector, "ocsvm": OCSVMDetector, "hmm": HMMDetector,
              "lstm_vae": LSTMVAEDetector, "omnianomaly": OmniAnomalyDetector}
-DETECTORS.update(dagmm=DAGMMDetector, lstm_dagmm=LSTMDAGMMDetector)  # the kitting comparison
+DETECTORS.update(ae=AEDetector, slstm=SLSTMDetector, lstm_ed=LSTMEDDetector, dagmm=DAGMMDetector,
+                 lstm_dagmm=LSTMDAGMMDetector)  # the kitting comparison
 
 
 def main():
