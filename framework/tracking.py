@@ -64,6 +64,26 @@ def _mlflow():
 
 
 @contextlib.contextmanager
+def store_lock(uri: str | None) -> Iterator[None]:
+    """Hold an exclusive lock beside a sqlite store (``<db>.lock``) while it is opened:
+    MLflow creates a new store's schema on first use, and two processes creating it at
+    once fail (``duplicate column name``), losing their runs. Other stores: no lock."""
+    if not uri or not uri.startswith("sqlite:///"):
+        yield
+        return
+    import fcntl
+
+    db = Path(uri[len("sqlite:///"):])
+    db.parent.mkdir(parents=True, exist_ok=True)
+    with open(db.with_name(db.name + ".lock"), "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+@contextlib.contextmanager
 def tracked_run(config: dict, uri: str | None = None, experiment: str = "framework",
                 run_name: str | None = None, tags: dict | None = None, enabled: bool = True,
                 sweep: "Sweep | None" = None) -> Iterator["Tracker"]:
@@ -75,7 +95,8 @@ def tracked_run(config: dict, uri: str | None = None, experiment: str = "framewo
     uri = uri or os.environ.get("MLFLOW_TRACKING_URI")
     if uri:
         mlflow.set_tracking_uri(uri)
-    exp = mlflow.set_experiment(experiment)
+    with store_lock(mlflow.get_tracking_uri()):
+        exp = mlflow.set_experiment(experiment)
     tags = dict(tags or {})
     if sweep is not None:
         tags["mlflow.parentRunId"] = sweep.parent_run(mlflow, exp.experiment_id, run_name)

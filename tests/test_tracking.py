@@ -61,3 +61,29 @@ def test_interrupt_ends_killed(store):
         with tracked_run({}, uri=store, experiment="t") as tr:
             raise KeyboardInterrupt
     assert _status(store, tr.run_id) == "KILLED"
+
+
+def _one_run(uri):
+    from framework.tracking import tracked_run
+
+    with tracked_run({"a": 1}, uri=uri) as tr:
+        tr.log_metrics({"m": 1.0})
+    return tr.run_id
+
+
+def test_runs_started_at_once_on_a_new_store_are_all_recorded(tmp_path, monkeypatch):
+    """Four processes open a store that does not exist yet at the same moment: MLflow
+    creates the schema once (under the store's lock) and every run is recorded."""
+    import multiprocessing as mp
+
+    import mlflow
+
+    monkeypatch.chdir(tmp_path)  # the artifacts of a SQLite store go to ./mlruns
+    uri = f"sqlite:///{tmp_path / 'new' / 'mlflow.db'}"
+    with mp.get_context("spawn").Pool(4) as pool:
+        ids = pool.map(_one_run, [uri] * 4)
+    client = mlflow.tracking.MlflowClient(tracking_uri=uri)
+    exp = client.get_experiment_by_name("framework")
+    runs = client.search_runs([exp.experiment_id])
+    assert sorted(r.info.run_id for r in runs) == sorted(ids)
+    assert all(r.info.status == "FINISHED" for r in runs)
