@@ -21,6 +21,7 @@ push_force: [20.0, 60.0]  # N, human collision: uniform range of the push magnit
 push_duration: [0.2, 0.6]  # s, human collision: uniform range of the push duration
 push_link: hand  # robot frame or link the person pushes
 slip_fraction: [0.1, 0.5]  # 1, slip: grip force as a fraction of what the object's coefficient needs
-misgrasp_offset: [0.012, 0.02]  # m, misgrasp: uniform range of the grasp's shift along the pads
+misgrasp_shift: [0.5, 0.8]  # 1, misgrasp: shift of a box's grasp along the pads, fraction of its half length
+misgrasp_overlap: [0.006, 0.012]  # m, misgrasp: overlap of the pads with the object's top
 anomaly_window: [0.15, 0.75]  # 1, fractions of the movement within which an anomaly starts
 rotational_stiffness: 30.0  # N m/rad, the impedance's rotational stiffness (Baxter's 100 chatters, see the module)

@@ -32,13 +32,25 @@ narrower than the object with ``grip_force`` N per finger (null: the robot's gra
 force, 20 N); the engine's pad-object contacts and friction hold the object: nothing
 is welded. The pad gap of a finger opening is measured on the robot at the start of
 each trial (pybullet: gap = opening + 6.5 mm). Measured on pybullet (a 0.5 kg,
-60 x 30 x 70 mm box lifted 0.1 m in 1 s, held 1 s): object coefficient 1.0 (pair
-0.5, pybullet multiplies the pads' default 0.5 with the object's) held it within 0.3 mm;
-coefficient 0.4 (pair 0.2, capacity 8 N for 4.9 N of weight) let it creep 4 mm in
-2 s; so the list below keeps every object's friction capacity above 3x its weight.
-Dropping the grip to 2-5 N made the box slide out and fall within 0.2 s. The pads
-carry pybullet's rigid contacts here (their compliant elastomer is set by the backend
-only for welded grasps).
+40 x 30 x 70 mm box lifted 0.1 m in 1 s, held 1 s): object coefficient 1.0 (pair
+0.5: pybullet multiplies the pads' default 0.5 with the object's) held it within
+0.3 mm; coefficient 0.4 (pair 0.2, a capacity of 8 N for 4.9 N of weight) let it creep
+4 mm in 2 s; so the list below keeps every object's friction capacity (2 x 20 N x
+0.5 x its coefficient) above 3x its weight. Dropping the grip to 2-5 N made the box
+slide out and fall within 0.2 s. The pads carry pybullet's rigid contacts here (the
+backend sets their compliant elastomer only for welded grasps).
+
+Known limits (pybullet, Baxter as modelled)
+    * Controller: the robot's rotational stiffness (100 N m/rad) makes the arm chatter
+      at the Nyquist rate on pybullet at every pose of this workspace (Baxter's home
+      included): standing still, the wrist torques swing at their 15 N m limit and the
+      raw wrist force alternates +-39 N each cycle. ``rotational_stiffness`` 30 (or
+      1000 N/m translational with 100) is calm (force std < 0.01 N), so the task runs
+      its impedance with (robot.cart_stiffness_trans, rotational_stiffness).
+    * Tactile: a flat face that covers a pad touches it at the corners of the pad's
+      37 mm collision face, outside the 28 mm sensed by the 4 x 7 grid, so boxes held
+      flat read noise only on the pads; cylinders (line contacts along the finger) are
+      sensed. The engine's pad forces are in meta 'pad_force_carry'.
 
 Outcomes (trial.label; trial.onset s from t = 0; meta['anomaly'] the type)
     success          the object ends in its slot.
@@ -56,10 +68,12 @@ Outcomes (trial.label; trial.onset s from t = 0; meta['anomaly'] the type)
                      object slides down the pads or drops. onset: the drop of the force.
     no_object        the object is absent: the gripper closes on nothing. onset: the
                      closing.
-    misgrasp         the grasp pose is off: shifted along the pad (x of the gripper) by
-                     ``misgrasp_offset`` (uniform range, random sign) and raised towards
-                     the object's top edge by half its free height, so the object is
-                     caught off-centre and tilts. onset: the closing.
+    misgrasp         the grasp pose is off: too high, the pads overlapping the object's
+                     top by ``misgrasp_overlap`` (uniform range, m) only, and for boxes
+                     shifted along the pads (x of the gripper) by ``misgrasp_shift``
+                     (uniform range, a fraction of the box's half length, random sign):
+                     the object is caught off-centre by its top edge and may tilt or slide
+                     in the hand. onset: the closing.
     A requested outcome whose physics did not give it (success: the object not in its
     slot) is labelled ``UNACHIEVED`` (meta 'requested' keeps the request).
 
@@ -106,6 +120,8 @@ SLOTS = ((-0.09, 0.06), (0.0, 0.06), (0.09, 0.06), (-0.09, -0.06), (0.0, -0.06),
 CONTAINER = (0.30, 0.25, 0.20)
 WALL = 0.005
 MOVEMENTS = (3, 4, 5, 7, 8, 9)
+#: half the length of Baxter's pad face along the finger (its 37 mm collision box), m
+_PAD_HALF_LENGTH = 0.0185
 #: the DMP's integration step of the set-point schedule, s (interpolated to the control cycles)
 _DMP_DT = 0.01
 
@@ -215,11 +231,14 @@ class _KittingSkill(Skill):
         return tg
 
     def observe(self, k, t):
-        if self.body is not None and k % 10 == 0 and self.hold[0] <= t < self.hold[1]:
-            # where the object sits in the hand (grasp point frame, m) and the pads' normal force (N)
-            e, o = self.sim.pose(), self.sim.body_pose(self.body)
-            self.in_hand.append((t, *(quat_to_matrix(e[3:]).T @ (o[:3] - e[:3]))))
+        if k % 10 == 0 and self.hold[0] <= t < self.hold[1]:
+            # the pads' normal force (N); where the object sits in the hand: position (m)
+            # and orientation in the grasp point's frame
             self.pad_force.append((t, sum(float(self.sim.contacts_on(f)[1].sum()) for f in self.pads)))
+            if self.body is not None:
+                e, o = self.sim.pose(), self.sim.body_pose(self.body)
+                R_E = quat_to_matrix(e[3:])
+                self.in_hand.append((t, *(R_E.T @ (o[:3] - e[:3])), *(R_E.T @ quat_to_matrix(o[3:])).ravel()))
         if self.probe is not None and t >= 0:
             if self.sim.in_contact(self.probe):
                 self.onset = t + self.sim.timestep
@@ -264,7 +283,8 @@ class KittingTask(Task):
         "push_duration": _range(0.0),
         "push_link": lambda v: None if isinstance(v, str) and v else "a robot frame or link name",
         "slip_fraction": _range(0.0),
-        "misgrasp_offset": _range(0.0),
+        "misgrasp_shift": _range(0.0),
+        "misgrasp_overlap": _range(0.0),
         "anomaly_window": _range(0.0),
         "rotational_stiffness": positive,
     }
@@ -276,7 +296,7 @@ class KittingTask(Task):
                  grasp_dwell: float = 0.4, release_dwell: float = 0.4, settle_time: float = 0.2,
                  grip_force: float | None = None, dmp_weights: int = 20, push_force=(20.0, 60.0),
                  push_duration=(0.2, 0.6), push_link: str = "hand", slip_fraction=(0.1, 0.5),
-                 misgrasp_offset=(0.012, 0.02), anomaly_window=(0.15, 0.75), rotational_stiffness: float = 30.0):
+                 misgrasp_shift=(0.5, 0.8), misgrasp_overlap=(0.006, 0.012), anomaly_window=(0.15, 0.75), rotational_stiffness: float = 30.0):
         self._store_params(locals())
 
     def _validate_extra(self) -> None:
@@ -329,15 +349,18 @@ class KittingTask(Task):
         d = rng.normal(size=3)
         push_dir = d / np.linalg.norm(d)
         slip_frac = float(rng.uniform(*self.slip_fraction))
-        mis_sign = 1.0 if rng.random() < 0.5 else -1.0
-        mis_off = float(rng.uniform(*self.misgrasp_offset)) * mis_sign
+        mis_shift = float(rng.uniform(*self.misgrasp_shift)) * (1.0 if rng.random() < 0.5 else -1.0)
+        mis_overlap = float(rng.uniform(*self.misgrasp_overlap))
         noise_seed = int(rng.integers(2**31))
 
         pick_xy = np.asarray(self.pick_position, float) + off
         shift = (0.0, 0.0)
         if outcome == "misgrasp":
-            free = 2 * _half_height(obj) - self._grasp_height(obj) - 0.014  # pad half length above the grasp point
-            shift = (mis_off, max(0.0, 0.5 * free))
+            # too high, the pads overlapping the object's top by mis_overlap only, and (boxes)
+            # off-centre along the pads; a cylinder's chord off its axis would be narrower
+            # than the closing fingers, so it is caught high only
+            up = 2 * _half_height(obj) - mis_overlap + _PAD_HALF_LENGTH - self._grasp_height(obj)
+            shift = (mis_shift * obj["size"][0] if obj["shape"] == "box" else 0.0, up)
         home, pre_pick, pick, pre_place, place = self._waypoints(obj, i_obj, pick_xy, yaw, shift)
         goals = {3: pre_pick, 4: pick, 5: pre_pick, 7: pre_place, 8: place, 9: pre_place}
         dwell = {5: self.grasp_dwell, 9: self.release_dwell}
@@ -383,6 +406,8 @@ class KittingTask(Task):
             # -- scene: table, container, object
             zt = self.table_height
             sim.add_box((0.35, 0.6, 0.02), (0.65, -0.45, zt - 0.02, 0.0, 0.0, 0.0, 1.0), friction=0.5)
+            # the floor (0.72 m below the table top), where a dropped object ends
+            sim.add_box((1.5, 1.5, 0.02), (0.65, -0.45, zt - 0.74, 0.0, 0.0, 0.0, 1.0), friction=0.5)
             cx, cy = self.container_position
             self._add_container(sim, cx, cy, zt)
             body = None
@@ -419,6 +444,7 @@ class KittingTask(Task):
             rec = rollout(sim, robot, ctl, skill, settle_time=self.settle_time,
                           duration=float(T_all[-1]))
             final = None if body is None else sim.body_pose(body)
+            obstacle = None if probe is None else [float(x) for x in sim.body_pose(probe)[:3]]
             t_rec, signals = trial_signals(rec, robot, model, np.random.default_rng(noise_seed))
             meta = skill_meta(self, robot, backend.plugin_name, outcome, seed,
                               [[f"movement_{m}", a] for m, a, _ in segments], model)
@@ -444,6 +470,10 @@ class KittingTask(Task):
             meta["push"] = {"force": [float(x) for x in push[2]], "t0": push[0], "t1": push[1], "link": push[3]}
         if m_slip is not None:
             meta["slip_movement"] = m_slip
+        if outcome == "misgrasp":
+            meta["grasp_shift"] = [float(shift[0]), float(shift[1])]  # m, along the pads and up
+        if obstacle is not None:
+            meta["obstacle"] = {"movement": (7, 8)[carry_mov], "position": obstacle}
         label = outcome
         if outcome == "success":
             placed = (final is not None and np.linalg.norm(final[:2] - slot_xy) < 0.03
@@ -459,18 +489,23 @@ class KittingTask(Task):
 
     def _grasp_meta(self, skill, seg) -> dict:
         """meta 'pad_force_carry' (N, both pads, mean over movement 7: the engine's
-        contact forces, what the tactile pads would sense) and 'object_slide' (m, the
-        largest displacement of the object in the hand from its place at the end of the
-        grasp dwell, up to the release), None without an object."""
-        if not skill.in_hand:
-            return {"pad_force_carry": None, "object_slide": None}
-        H, F = np.array(skill.in_hand), np.array(skill.pad_force)
+        contact forces on the pads), 'object_slide' (m, the largest displacement of the
+        object in the hand from its place at the end of the grasp dwell, up to the
+        release) and 'object_tilt' (rad, the largest rotation in the hand over that time);
+        the last two None without an object."""
+        F = np.array(skill.pad_force)
         a, b = seg[7]
         carry = (F[:, 0] >= a) & (F[:, 0] < b)
-        ref = H[np.argmin(np.abs(H[:, 0] - (seg[5][0] + self.grasp_dwell)))]
-        held = (H[:, 0] >= ref[0]) & (H[:, 0] < seg[9][0])
-        slide = np.linalg.norm(H[held, 1:] - ref[1:], axis=1).max() if held.any() else 0.0
-        return {"pad_force_carry": float(F[carry, 1].mean()) if carry.any() else None, "object_slide": float(slide)}
+        out = {"pad_force_carry": float(F[carry, 1].mean()), "object_slide": None, "object_tilt": None}
+        if skill.in_hand:
+            H = np.array(skill.in_hand)
+            ref = H[np.argmin(np.abs(H[:, 0] - (seg[5][0] + self.grasp_dwell)))]
+            held = (H[:, 0] >= ref[0]) & (H[:, 0] < seg[9][0])
+            out["object_slide"] = float(np.linalg.norm(H[held, 1:4] - ref[1:4], axis=1).max())
+            R0 = ref[4:].reshape(3, 3)
+            cos = (np.einsum("ij,nij->n", R0, H[held, 4:].reshape(-1, 3, 3)) - 1.0) / 2.0  # trace(R0^T R) = 1 + 2 cos
+            out["object_tilt"] = float(np.arccos(np.clip(cos, -1.0, 1.0)).max())
+        return out
 
     def _add_container(self, sim, cx, cy, zt):
         """The open container: floor and four walls (static boxes), inner size CONTAINER."""
@@ -485,20 +520,25 @@ class KittingTask(Task):
             sim.add_box((lx / 2, w / 2, lz / 2), (cx, cy + sy * (ly / 2 + w / 2), zc) + q, friction=0.5)
 
     def _add_obstacle(self, sim, movement, seg, T, Y, frac, obj, zt, place):
-        """A static obstacle in the path of ``movement`` (7: a column on the table up to
-        the carried object's path at ``frac`` of the movement; 8: a box left in the slot,
-        its top ``frac`` of the way down the descent). Returns its body."""
+        """A static obstacle in the path of ``movement`` (7: a 40 x 40 mm column on the
+        table reaching 2 cm up the carried object's side where the set-point has moved
+        0.12 m + ``frac`` of the rest but 0.12 m of the transfer's horizontal distance,
+        clear of the other movements (within 0.12 m of the pick they passed it); 8: a box left in the slot, its top ``frac`` of the way down the
+        object's descent). Both float 1 mm above their support, so that their first
+        contact is the robot's or the object's. Returns its body."""
         a, b = seg[movement]
-        k = int(np.argmin(np.abs(T - (a + frac * (b - a)))))
-        x, y, z = Y[k, :3]
-        bottom = z - self._grasp_height(obj)  # the carried object's bottom there
         q = (0.0, 0.0, 0.0, 1.0)
+        inside = (T >= a) & (T < b)
+        Ym = Y[inside]
         if movement == 7:
-            top = bottom + 0.02  # the column reaches 2 cm up the object's side
+            d = np.linalg.norm(Ym[:, :2] - Ym[0, :2], axis=1)
+            k = int(np.argmax(d >= 0.12 + frac * max(0.0, d[-1] - 0.24)))
+            x, y, z = Ym[k, :3]
+            top = z - self._grasp_height(obj) + 0.02
             h = max(0.01, top - zt)
-            # 1 mm above the table, so that its first contact is the robot's or the object's
             return sim.add_box((0.02, 0.02, h / 2), (x, y, zt + 0.001 + h / 2) + q, friction=0.5)
+        bottom = Ym[0, 2] - self._grasp_height(obj)  # the carried object's bottom at Pre-place
         floor = zt + WALL
-        top = floor + self.place_gap + (1.0 - frac) * (bottom - floor)
+        top = floor + self.place_gap + (1.0 - frac) * (bottom - floor - self.place_gap)
         h = max(0.01, top - floor)
         return sim.add_box((0.03, 0.03, h / 2), (place[0], place[1], floor + 0.001 + h / 2) + q, friction=0.5)
