@@ -36,6 +36,10 @@ def test_segments_and_movement_signal(trials):
         inside = _window(tr, a + 0.02, b - 0.02)
         assert inside.any() and np.all(mv[inside] == m), m
     assert set(np.unique(mv)) == set(MOVEMENTS)
+    # the DMP of movement 4, configured to this object's pose, ends over it
+    pick = np.asarray(KittingTask().pick_position) + tr.meta["placement_offset"]
+    end4 = np.searchsorted(tr.t, seg[1][2]) - 1
+    assert np.linalg.norm(tr.signals["pose_B_E"][end4, :2] - pick) < 0.005
 
 
 def test_success_places_the_object_held_by_friction(trials):

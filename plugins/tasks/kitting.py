@@ -14,9 +14,10 @@ Scene (m, base frame B; the table top at ``table_height``)
 
 Skill: six movements, each a DMP of ``movement_primitives`` (``DMP`` over x, y, z, yaw
 of the grasp point, the gripper pointing down) imitated from one demonstration written
-here (``demonstration``: minimum jerk, the transfer 7 with a lift of ``lift`` m) and
-configured to the trial's start and goal; a movement starts where the previous one's
-set-point ended.
+here (``demonstration``: minimum jerk, the transfer 7 with a lift of ``lift`` m, shown
+once in the nominal scene, ``demonstrations``) and configured to the trial's start and
+goal (the object's pose, its slot) and execution time; a movement starts where the
+previous one's set-point ended.
     3 Home -> Pre-pick, 4 Pre-pick -> Pick, 5 Pick -> Pre-pick, 7 Pre-pick -> Pre-place,
     8 Pre-place -> Place, 9 Place -> Pre-place.
     Movement 5 begins with the gripper closing (``grasp_dwell`` s standing still), 9 with
@@ -75,7 +76,8 @@ Outcomes (trial.label; trial.onset s from t = 0; meta['anomaly'] the type)
                      the object is caught off-centre by its top edge and may tilt or slide
                      in the hand. onset: the closing.
     A requested outcome whose physics did not give it (success: the object not in its
-    slot) is labelled ``UNACHIEVED`` (meta 'requested' keeps the request).
+    slot; slip: the object moved less than 1 cm in the hand; object_collision: the
+    obstacle never touched) is labelled ``UNACHIEVED`` (meta 'requested' keeps the request).
 
 Signals (500 Hz, t from the start of movement 3)
     Baxter's own: q, dq, pose_B_E, twist_B, ft_E, wrench_B, tactile_left, tactile_right;
@@ -120,6 +122,8 @@ SLOTS = ((-0.09, 0.06), (0.0, 0.06), (0.09, 0.06), (-0.09, -0.06), (0.0, -0.06),
 CONTAINER = (0.30, 0.25, 0.20)
 WALL = 0.005
 MOVEMENTS = (3, 4, 5, 7, 8, 9)
+#: the object of the demonstrations (``KittingTask.demonstrations``)
+DEMO_OBJECT = "cardboard_box"
 #: half the length of Baxter's pad face along the finger (its 37 mm collision box), m
 _PAD_HALF_LENGTH = 0.0185
 #: the DMP's integration step of the set-point schedule, s (interpolated to the control cycles)
@@ -327,6 +331,16 @@ class KittingTask(Task):
         home = np.array(tuple(self.home_position) + (0.0,))
         return home, pre_pick, pick, pre_place, place
 
+    def demonstrations(self) -> dict:
+        """The one demonstration of each movement: {movement: (t s, Y (n, 4))}, shown
+        in the nominal scene (the demonstration object ``DEMO_OBJECT`` at
+        ``pick_position``, yaw 0, into its slot) in ``movement_time`` s."""
+        i = [o["name"] for o in OBJECTS].index(DEMO_OBJECT)
+        home, pre_pick, pick, pre_place, place = self._waypoints(OBJECTS[i], i, self.pick_position, 0.0)
+        ends = {3: (home, pre_pick), 4: (pre_pick, pick), 5: (pick, pre_pick), 7: (pre_pick, pre_place),
+                8: (pre_place, place), 9: (place, pre_place)}
+        return {m: demonstration(m, a, b, self.movement_time, self.lift) for m, (a, b) in ends.items()}
+
     # -- run ----------------------------------------------------------------------------
     def run(self, robot: Robot, backend: Backend, outcome: str, seed: int) -> Trial:
         self.check_run(robot, backend, outcome)
@@ -368,7 +382,7 @@ class KittingTask(Task):
         # -- the set-point schedule: one DMP per movement, each from the previous end
         T_all, Y_all, Yd_all, segments = [], [], [], []
         t0, y = 0.0, home.copy()
-        demo_start = {3: home, 4: pre_pick, 5: pick, 7: pre_pick, 8: pre_place, 9: place}
+        demos = self.demonstrations()
         for m, T_m in zip(MOVEMENTS, durations):
             seg0 = t0
             if m in dwell:
@@ -377,8 +391,11 @@ class KittingTask(Task):
                 Y_all.append(np.repeat(y[None], n_d, axis=0))
                 Yd_all.append(np.zeros((n_d, 4)))
                 t0 += n_d * _DMP_DT
-            dmp = DMP(4, execution_time=T_m, dt=_DMP_DT, n_weights_per_dim=self.dmp_weights)
-            dmp.imitate(*demonstration(m, demo_start[m], goals[m], T_m, self.lift))
+            # learnt from the one demonstration (at the nominal time), run at this trial's
+            # execution time from where the last movement ended to this trial's goal
+            dmp = DMP(4, execution_time=self.movement_time, dt=_DMP_DT, n_weights_per_dim=self.dmp_weights)
+            dmp.imitate(*demos[m])
+            dmp.execution_time_ = float(T_m)
             dmp.configure(start_y=y, goal_y=goals[m])
             T, Y = dmp.open_loop()
             Yd = np.gradient(Y, T, axis=0)
@@ -481,6 +498,9 @@ class KittingTask(Task):
             if not placed:
                 label = UNACHIEVED
                 meta["requested"] = outcome
+        if outcome == "slip" and not (meta["object_slide"] or 0.0) > 0.01:
+            label = UNACHIEVED  # the loosened grip still held it
+            meta["requested"] = outcome
         if outcome == "object_collision" and onset is None:
             label = UNACHIEVED  # the obstacle was never touched
             meta["requested"] = outcome
