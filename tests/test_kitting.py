@@ -133,3 +133,16 @@ def test_bad_input_and_unsupported():
         KittingTask().run(get("robot", "franka")(), backend, "success", 0)
     with pytest.raises(UnsupportedError, match="pybullet"):
         KittingTask().run(robot, get("backend", "mujoco")(), "success", 0)
+
+
+def test_tactile_pads_sense_a_held_cylinder():
+    """The pads' taxels see a held cylinder (line contacts along the fingers) above their
+    noise; a box held flat touches the pads at the corners of their collision face,
+    outside the sensed grid (the module's known limits), so this uses a cylinder."""
+    robot, backend = get("robot", "baxter")(), get("backend", "pybullet")()
+    tr = KittingTask(**dict(FAST, object="rubber_cylinder")).run(robot, backend, "success", SEED)
+    seg = {m: (a, b) for m, a, b in tr.meta["segments"]}
+    for pad in ("tactile_left", "tactile_right"):
+        p = tr.signals[pad]
+        held, empty = p[_window(tr, *seg[7])], p[_window(tr, *seg[3])]
+        assert held.sum(axis=1).mean() > 5 * empty.sum(axis=1).mean(), pad
