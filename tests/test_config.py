@@ -36,8 +36,9 @@ def test_every_option_composes_and_builds(group, option):
     protocol = ctx.build("protocol")
     try:
         protocol.check(ctx)
-    except UnsupportedError as exc:  # a robot the default task cannot use (pr2: no gripper for the peg)
-        assert group == "robot" and option in str(exc) and "\n" not in str(exc), exc
+    except UnsupportedError as exc:  # a robot the default task cannot use (pr2: no gripper for the peg),
+        # or a task the default robot cannot do (kitting: Baxter's wrist sensor and tactile pads)
+        assert group in ("robot", "task") and option in str(exc) and "\n" not in str(exc), exc
     except ConfigError as exc:  # a feature reading signals the default task does not give (softbot_window:
         # settled), a task without failures (leadthrough) or a per-sample classifier (softbot) for
         # the default train_test protocol
