@@ -1,13 +1,13 @@
 """Kitting of the HRC multimodal anomaly detection paper on a Baxter (right arm): one
 object at a time is picked from the table in front of the robot and placed in its own
 spot of an open 300 x 250 x 200 mm container to the robot's right. A trial is one
-object's pick-and-place (about 10-12 s at the defaults).
+object's pick-and-place (about 9 s, 7.5-11 s, at the defaults).
 
 Scene (m, base frame B; the table top at ``table_height``)
     The object stands upright at ``pick_position`` +- ``placement_offset`` (uniform in x
     and y) turned by a yaw within +- ``placement_yaw`` (rad): where a person put it; the
-    robot is told the pose (the paper's set-up perceived it) and adapts its movements to
-    it. The container (inner 300 x 250 x 200 mm, 5 mm walls and floor, static) stands on
+    robot is given the true pose (as a perception system would give it) and adapts its
+    movements to it. The container (inner 300 x 250 x 200 mm, 5 mm walls and floor, static) stands on
     the table at ``container_position``; object i of ``OBJECTS`` goes to slot i of a
     3 x 2 grid (``SLOTS``). Which object a trial carries: ``object`` (a name) or, when
     null, drawn from the seed.
@@ -24,7 +24,8 @@ previous one's set-point ended.
     it opening (``release_dwell``). Pre-pick is ``approach_height`` above the pick pose;
     Pre-place puts the object's bottom ``container_clearance`` above the container's
     walls; Place puts it ``place_gap`` above the floor. Execution time of each movement:
-    ``movement_time`` x (1 +- ``timing_jitter``, uniform per movement). The set-points
+    ``movement_time`` x (1 +- ``timing_jitter``, uniform per movement). The grasp point
+    at Pick is ``_grasp_height`` above the object's bottom. The set-points
     (with the DMP's velocity fed forward) go to the framework's Cartesian impedance
     controller at Baxter's 500 Hz.
 
