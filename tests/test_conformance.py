@@ -100,6 +100,9 @@ def _feature_context(feature):
     if feature.plugin_name == "softbot_window":  # torques, angles, settled flag of a lead-through
         from softbot_synthetic import lead_trial
         return {"trials": [lead_trial(1, n=120), lead_trial(2, n=80, twist=False)]}
+    if feature.plugin_name == "kitting_multimodal":  # wrist wrench, end-point velocity, finger pads
+        from test_kitting_multimodal import kitting_trial
+        return {"trials": [kitting_trial(seed=1), kitting_trial(seed=2)]}
     return {}
 
 

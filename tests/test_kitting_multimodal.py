@@ -11,7 +11,7 @@ from framework.trial import Trial
 from plugins.features.kitting_multimodal import KittingMultimodal
 
 
-def _trial(n=50, seed=0):
+def kitting_trial(n=50, seed=0):
     rng = np.random.default_rng(seed)
     sig = {"ft_E": rng.normal(0, 5, (n, 6)), "twist_B": rng.normal(0, 0.1, (n, 6)),
            "tactile_left": np.abs(rng.normal(0, 1e3, (n, 28))), "tactile_right": np.abs(rng.normal(0, 1e3, (n, 28))),
@@ -30,7 +30,7 @@ def test_registered():
 
 
 def test_all_modalities_against_numpy():
-    tr = _trial()
+    tr = kitting_trial()
     f = _feature(tactile_stats=["std", "max", "top5", "mean"])
     x = f.transform(tr)
     assert x.columns[:8] == ("fx", "fy", "fz", "tx", "ty", "tz", "|f|", "|t|")
@@ -52,14 +52,14 @@ def test_all_modalities_against_numpy():
     (["tactile", "wrench"], True, 10, "F+T"), (["wrench", "velocity", "tactile"], False, 14, "F+V+T")])
 def test_subsets(mods, norms, width, name):
     f = _feature(modalities=mods, norms=norms)
-    x = f.transform(_trial())
+    x = f.transform(kitting_trial())
     assert x.values.shape[1] == width == len(f.columns) and f.name == name
     need = set(f.requires)
     assert ("ft_E" in need) == ("wrench" in mods) and ("tactile_left" in need) == ("tactile" in mods)
 
 
 def test_step_equals_rows():
-    tr = _trial()
+    tr = kitting_trial()
     f = _feature(tactile_stats=["std", "top5"])
     x = f.transform(tr)
     for k in (0, 17, 49):
@@ -68,7 +68,7 @@ def test_step_equals_rows():
 
 
 def test_a_wrench_only_log_with_the_wrench_modality():
-    tr = _trial()
+    tr = kitting_trial()
     only = Trial(tr.t, {"ft_E": tr["ft_E"]}, "success")
     assert _feature(modalities=["wrench"]).transform(only).values.shape == (50, 8)
     with pytest.raises(ConfigError, match="needs signals twist_B, tactile_left, tactile_right"):
@@ -85,7 +85,7 @@ def test_bad_params(params, match):
 
 
 def test_bad_samples():
-    tr = _trial()
+    tr = kitting_trial()
     bad = tr["twist_B"].copy()
     bad[7, 2] = np.nan
     with pytest.raises(InvalidInput, match=r"'twist_B' contains NaN or inf \(at sample, column \[7, 2\]\)"):
@@ -102,5 +102,5 @@ def test_bad_samples():
 
 
 def test_conformance():
-    check_feature(KittingMultimodal(), trials=[_trial(seed=i) for i in range(3)])
-    check_feature(KittingMultimodal(modalities=["tactile"], tactile_stats=["max", "mean"]), trials=[_trial(seed=3)])
+    check_feature(KittingMultimodal(), trials=[kitting_trial(seed=i) for i in range(3)])
+    check_feature(KittingMultimodal(modalities=["tactile"], tactile_stats=["max", "mean"]), trials=[kitting_trial(seed=3)])
