@@ -53,7 +53,7 @@ def test_protocol_on_recorded_baxter_bags(tmp_path):
     r = subprocess.run(
         [sys.executable, "-m", "framework", f"--config-dir={EXAMPLE.parent.parent}", "experiment=baxter_kitting_bags",
          "protocol=kitting_paper", f"dataset.path={logs}", "dataset.manifest=manifest.csv",
-         "protocol.detectors=[ae,dagmm]", "protocol.combinations=[[wrench],[velocity]]", "protocol.norms=[true]",
+         "protocol.detectors=[ae,dagmm]", "protocol.combinations=[[wrench],[velocity],[wrench,velocity]]", "protocol.norms=[true]",
          "protocol.window=[0.0,0.5]", "protocol.windows=[[0.0,0.0],[-1.0,1.0]]", "protocol.train_share=0.6",
          "protocol.detector_params={ae:{epochs:20},dagmm:{epochs:10}}"],
         cwd=tmp_path, capture_output=True, text=True, timeout=600)
@@ -73,7 +73,8 @@ def test_protocol_on_recorded_baxter_bags(tmp_path):
     assert m["table4/F/norms/mean"] > 0.8, m["table4/F/norms/mean"]
     assert m["table4/F/norms/mean"] > m["table4/V/norms/mean"] + 0.2
     t4 = open(client.download_artifacts(run.info.run_id, "results/table4.csv")).read().splitlines()
-    assert t4[0] == "modalities,norms,ae,dagmm,mean" and len(t4) == 3
+    assert t4[0] == "modalities,norms,ae,dagmm,mean" and len(t4) == 4 and t4[3].startswith("F+V,yes,")
+    assert 0.0 <= m["table4/F_V/norms/mean"] <= 1.0
     left = open(client.download_artifacts(run.info.run_id, "results/left_out.csv")).read()
     assert "nothing left out" in left
     figs = {a.path for a in client.list_artifacts(run.info.run_id, "figures")}

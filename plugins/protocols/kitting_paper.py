@@ -28,7 +28,8 @@ What it does:
    ``window`` over the nominal test trials and the anomalous trials of that type.
 5. Figures: ROC curves per movement, one curve per detector, at the best combination.
 
-Metrics: ``table4/<combination>/<norms|no_norms>/<detector>`` and ``.../mean``,
+Metrics: ``table4/<combination>/<norms|no_norms>/<detector>`` and ``.../mean`` (the
+combination with ``_`` for ``+``: ``F_V_T``),
 ``table5/<w0>_<w1>/<detector>``, ``types/<type>/<detector>``, ``best/mean_auc``,
 ``fit_cpu_s/<detector>`` (summed over the fits), ``data/*``. Files:
 ``results/table4.csv``, ``results/table5.csv``, ``results/types.csv``,
@@ -281,9 +282,10 @@ class KittingPaper(Protocol):
             vals = [auc((name, norms, d), self.window)[0] for d in self.detectors]
             mean = float(np.nanmean(vals)) if np.isfinite(vals).any() else float("nan")
             tag = "norms" if norms else "no_norms"
+            key = name.replace("+", "_")  # MLflow's names take no "+"
             for d, v in zip(self.detectors, vals):
-                metrics[f"table4/{name}/{tag}/{d}"] = v
-            metrics[f"table4/{name}/{tag}/mean"] = mean
+                metrics[f"table4/{key}/{tag}/{d}"] = v
+            metrics[f"table4/{key}/{tag}/mean"] = mean
             rows.append([name, "yes" if norms else "no", *vals, mean])
             if np.isfinite(mean) and mean > best_mean:
                 best, best_mean = (name, norms), mean
@@ -349,6 +351,7 @@ class KittingPaper(Protocol):
             b = self._best
             lines.append(f"best: {b[0]} {'with' if b[1] else 'without'} norms, mean AUC {metrics['best/mean_auc']:.3f}")
             for k in sorted(metrics):
-                if k.startswith(f"table4/{b[0]}/{'norms' if b[1] else 'no_norms'}/") and not k.endswith("/mean"):
+                if k.startswith(f"table4/{b[0].replace('+', '_')}/{'norms' if b[1] else 'no_norms'}/") \
+                        and not k.endswith("/mean"):
                     lines.append(f"  {k.rsplit('/', 1)[1]:12s} {metrics[k]:.3f}")
         return "\n".join(lines)
