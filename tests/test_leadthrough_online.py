@@ -113,3 +113,17 @@ def test_play_back_reaches_recorded_poses(setup):
     out = online.play_back(sim, robot, poses, [1, 2, 1, 3], move_time=1.5, dwell=0.5)
     assert out["order"] == [1, 2, 1, 3] and len(out["errors"]) == 4
     assert out["max_error"] < 0.002
+
+
+def test_each_lead_starts_afresh(setup):
+    """Three leads of the same 40 mm: each takes about as long as the first (the operator
+    kept the previous lead's observations, whose later time stamps held stale positions
+    in view: the times added up, 1.4, 3.1, 6.5 s)."""
+    robot, sim, task, q0, servo = setup
+    op = online.Operator(tolerance=0.01)
+    start = sim.model.fk(q0)[:3]
+    goals = [start + [0.0, 0.04, 0.0], start + [0.0, 0.04, -0.04], start + [0.0, 0.0, -0.04]]
+    res = online.lead_to_points(sim, robot, _Oracle(op), _plugin("feature", "softbot_window"), goals, q0, operator=op,
+                                speed=0.05, max_time=20.0, servo=servo)
+    times = [r["time"] for r in res]
+    assert all(t is not None for t in times) and max(times) < 2.0 * min(times), times

@@ -80,8 +80,12 @@ class Operator:
         self._seen: list[tuple[float, np.ndarray]] = []
 
     def set_goal(self, goal) -> None:
+        """A new goal, and a new lead: its clock starts at 0, so what the operator saw
+        in the previous lead is forgotten (kept, its later time stamps held the stale
+        positions in view until the new clock passed them) and the hands start off."""
         self.goal = np.asarray(goal, float)
-        self._d, self._since = 0, -np.inf
+        self._d, self._pushed, self._level, self._since = 0, 0, 0.0, -np.inf
+        self._seen = []
 
     def step(self, t: float, p: np.ndarray, R_BE: np.ndarray, dt: float) -> tuple[int, np.ndarray]:
         """(class pushed, force (3,) N in B) for the sample period after ``t``, given the
