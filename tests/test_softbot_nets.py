@@ -43,7 +43,8 @@ def test_learns_force_and_direction(lead):
     h = model.history_
     assert set(h) == {"force", "direction"} and all(len(h[n][k]) == 6 for n in h for k in ("train", "validation"))
     assert h["force"]["validation"][-1] > h["force"]["validation"][0] - 0.05
-    assert all(0.0 <= a <= 1.0 for n in h for k in h[n] for a in h[n][k])
+    assert all(0.0 <= a <= 1.0 for n in h for k in ("train", "validation") for a in h[n][k])
+    assert h["force"]["diverged"] == [] and h["direction"]["diverged"] == []
 
 
 def test_probabilities_and_decisions_follow_the_two_nets(lead):
@@ -132,3 +133,21 @@ def test_the_weights_kept_are_the_best_validation_epochs(lead):
         val = model.history_[net]["validation"]
         e = model.best_epoch_[net]
         assert 1 <= e <= len(val) and val[e - 1] == max(val)
+
+
+def test_a_diverging_rate_stops_and_the_next_starts_from_the_best_weights(lead):
+    """At a learning rate of 1e4 the loss turns non-finite within the first epoch: that
+    rate stops there, the next (0.1, then 0.01) starts again from the best weights so far
+    (here the initial ones) and learns; the weights kept are never the diverged ones."""
+    train, test, _ = lead
+    model = Softbot(learning_rates=(1e4, 0.1, 0.01), epochs=2, batch_size=64, seed=3).fit(train)
+    for net in ("force", "direction"):
+        h = model.history_[net]
+        assert h["diverged"] == [1], h
+        assert len(h["validation"]) == 5 and np.isnan(h["validation"][0])
+        assert model.best_epoch_[net] in (2, 3, 4, 5)
+        assert all(np.all(np.isfinite(w)) for w in model.weights_[net].values())
+    y = np.concatenate([s.sample_labels for s in test])
+    err = table_errors(y, np.concatenate([model.predict(s) for s in test]),
+                       np.concatenate([model.directions(s) for s in test]))
+    assert err["force"] < 0.25 and err["direction"] < 0.6, err  # as the schedule without the first rate

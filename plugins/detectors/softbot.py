@@ -123,43 +123,60 @@ def _module(kind: str, layers: int, units: int, n_in: int, n_out: int, steps: in
 def _train(build, X, y, Xv, yv, rates, epochs, batch_size, seed):
     """Fit ``build()`` by cross-entropy with SGD (momentum 0.9) over the learning rates,
     ``epochs`` each; returns (weights as float64 arrays, history, epoch). The weights are
-    those of the epoch with the best validation accuracy (``epoch``, 1-based; the last
-    epoch's without validation rows): at the paper's first rate, 0.1, the
-    direction net of MLP5L reached 0.98 training accuracy on simulated lead-through data
-    and then diverged to chance (0.13 validation accuracy after 40 epochs), so the last
-    epoch's weights would report a collapse the schedule had passed through."""
+    those of the epoch with the best validation accuracy (``epoch``, 1-based; 0: the
+    initial weights; the last epoch's without validation rows): at the paper's first
+    rate, 0.1, the direction net of MLP5L reached 0.98 training accuracy on simulated
+    lead-through data and then diverged to chance (0.13 validation accuracy after 40
+    epochs), so the last epoch's weights would report a collapse the schedule had passed
+    through. Each rate after the first starts from the best weights so far (fresh
+    momentum), and a rate whose loss turns non-finite stops at once: on the 597,000
+    training rows of the paper's data set the direction net diverged within its first
+    epoch at 0.1 and never came back (direction error 0.900, chance), with every later
+    rate continuing from the diverged weights."""
     with _torch_state(seed) as torch:
         net = build()
         gen = torch.Generator().manual_seed(seed)
         Xt, yt = torch.as_tensor(X, dtype=torch.float32), torch.as_tensor(y, dtype=torch.int64)
         Xvt, yvt = torch.as_tensor(Xv, dtype=torch.float32), torch.as_tensor(yv, dtype=torch.int64)
-        opt = torch.optim.SGD(net.parameters(), lr=float(rates[0]), momentum=0.9)
         loss_fn = torch.nn.CrossEntropyLoss()
-        hist = {"train": [], "validation": []}
-        best = None  # (validation accuracy, epoch, weights) of the best epoch
-        for rate in rates:
-            for group in opt.param_groups:
-                group["lr"] = float(rate)
+        hist = {"train": [], "validation": [], "diverged": []}
+
+        def validation() -> float:
+            net.eval()
+            with torch.no_grad():
+                return float((net(Xvt).argmax(1) == yvt).float().mean()) if len(Xvt) else float("nan")
+
+        def weights() -> dict:
+            return {k: v.detach().double().numpy().copy() for k, v in net.state_dict().items()}
+
+        best = (validation(), 0, weights())  # (validation accuracy, epoch, weights) of the best so far
+        for i, rate in enumerate(rates):
+            if i:  # from the best weights so far, with fresh momentum
+                net.load_state_dict({k: torch.as_tensor(v, dtype=torch.float32) for k, v in best[2].items()})
+            opt = torch.optim.SGD(net.parameters(), lr=float(rate), momentum=0.9)
             for _ in range(epochs):
                 net.train()
                 order = torch.randperm(len(Xt), generator=gen)
-                right = 0
+                right, finite = 0, True
                 for start in range(0, len(Xt), batch_size):
                     idx = order[start:start + batch_size]
                     logits = net(Xt[idx])
                     loss = loss_fn(logits, yt[idx])
+                    if not torch.isfinite(loss):
+                        finite = False
+                        break
                     opt.zero_grad()
                     loss.backward()
                     opt.step()
                     right += int((logits.argmax(1) == yt[idx]).sum())
                 hist["train"].append(right / len(Xt))
-                net.eval()
-                with torch.no_grad():
-                    val = float((net(Xvt).argmax(1) == yvt).float().mean()) if len(Xvt) else float("nan")
+                val = validation() if finite else float("nan")
                 hist["validation"].append(val)
-                if best is None or not val <= best[0]:  # better, or NaN (no validation rows): the last
-                    best = (val, len(hist["validation"]), {k: v.detach().double().numpy().copy()
-                                                            for k, v in net.state_dict().items()})
+                if not finite:
+                    hist["diverged"].append(len(hist["validation"]))
+                    break  # this rate diverged: the next one starts from the best weights
+                if not val <= best[0]:  # better, or NaN (no validation rows): the last
+                    best = (val, len(hist["validation"]), weights())
     return best[2], hist, best[1]
 
 
@@ -240,7 +257,8 @@ class Softbot(SampleClassifier):
     trained parameters, numpy float64, PyTorch names); ``steps_``, ``width_`` (an LSTM's
     reading of a row); ``split_`` (the validation row indices); ``history_``;
     ``best_epoch_`` (per net the epoch whose weights were kept: the best validation
-    accuracy).
+    accuracy; 0 the initial weights); ``history_[net]['diverged']`` the epochs whose loss
+    turned non-finite (their rate stopped there).
     """
 
     param_rules = {"arch": _arch_rule, "learning_rates": _rates_rule, "epochs": integer_at_least(1),
