@@ -3,13 +3,15 @@
 (successful executions judged failed), and the latency from onset to first alarm."""
 from __future__ import annotations
 
+import warnings
 from dataclasses import asdict, dataclass
 from typing import Sequence
 
 import numpy as np
 
-from framework.interfaces import Detector, FeatureSeq
-from framework.trial import is_success
+from framework.errors import ConfigError
+from framework.interfaces import Detector, FeatureSeq, FeatureVec
+from framework.trial import describe_unachieved, is_success
 
 VERDICTS = ("judged success", "judged failure")
 
@@ -38,13 +40,15 @@ class TrialResult:
         return d
 
 
-def judge(detector: Detector, seqs: Sequence[FeatureSeq]) -> list[TrialResult]:
-    """A trial is judged failed when any alarm fires during it."""
+def judge(detector: Detector, seqs: Sequence[FeatureSeq | FeatureVec]) -> list[TrialResult]:
+    """A trial is judged failed when any alarm fires during it. A FeatureVec (one vector
+    per trial) has no time stamps: its first alarm and latency are None."""
     out = []
     for s in seqs:
-        alarms = detector.alarm(s)
-        first = float(s.t[np.argmax(alarms)]) if alarms.any() else None
-        out.append(TrialResult(s.label, s.meta.get("seed"), bool(alarms.any()), first, s.onset))
+        alarms = np.asarray(detector.alarm(s), bool)
+        timed = isinstance(s, FeatureSeq)
+        first = float(s.t[np.argmax(alarms)]) if alarms.any() and timed else None
+        out.append(TrialResult(s.label, s.meta.get("seed"), bool(alarms.any()), first, s.onset if timed else None))
     return out
 
 
@@ -58,6 +62,12 @@ def confusion_matrix(results: Sequence[TrialResult], outcomes: Sequence[str]) ->
 
 
 def metrics(results: Sequence[TrialResult]) -> dict[str, float]:
+    """Counts and rates of the judged test trials. A rate over an outcome the test set
+    lacks is undefined and left out, never a number: ``missed_failures`` (and latency)
+    needs a failed test trial, ``false_alarms`` a successful one, and ``accuracy`` both
+    (over one outcome alone it would be one rate presented as overall); see
+    ``undefined_rates``. ``test_trials_success`` and ``test_trials_failure`` count what
+    the rates are over."""
     ok = [r for r in results if r.success]
     bad = [r for r in results if not r.success]
     missed = sum(not r.judged_failed for r in bad)
@@ -67,17 +77,56 @@ def metrics(results: Sequence[TrialResult]) -> dict[str, float]:
         "n_test": float(len(results)),
         "n_failed": float(len(bad)),
         "n_successful": float(len(ok)),
-        "missed_failures": missed / len(bad) if bad else float("nan"),
+        "test_trials_success": float(len(ok)),
+        "test_trials_failure": float(len(bad)),
         "missed_failures_count": float(missed),
-        "false_alarms": false_alarms / len(ok) if ok else float("nan"),
         "false_alarms_count": float(false_alarms),
-        "accuracy": (len(results) - missed - false_alarms) / len(results) if results else float("nan"),
     }
+    if bad:
+        m["missed_failures"] = missed / len(bad)
+    if ok:
+        m["false_alarms"] = false_alarms / len(ok)
+    if ok and bad:
+        m["accuracy"] = (len(results) - missed - false_alarms) / len(results)
     if lat:
         m["latency_mean"] = float(np.mean(lat))
         m["latency_median"] = float(np.median(lat))
         m["latency_max"] = float(np.max(lat))
     return m
+
+
+def undefined_rates(m: dict[str, float], unachieved: int = 0, where: str = "") -> list[str]:
+    """One line per outcome the judged test set lacks (``m`` from ``metrics``), naming
+    the rates that are therefore undefined and how many test trials were left out as
+    unachieved (``unachieved``); ``where`` prefixes each line (e.g. a task's name)."""
+    n_ok, n_bad = int(m["test_trials_success"]), int(m["test_trials_failure"])
+    left = (f"; {unachieved} test trial{'s' if unachieved != 1 else ''} left out, requested outcome not reached"
+            if unachieved else "")
+    lines = []
+    if not n_ok:
+        lines.append(f"{where}no successful test trial ({n_bad} failed judged{left}): false_alarms and accuracy "
+                     "are undefined and not logged")
+    if not n_bad:
+        lines.append(f"{where}no failed test trial ({n_ok} successful judged{left}): missed_failures, latency and "
+                     "accuracy are undefined and not logged")
+    return lines
+
+
+def warn_undefined(m: dict[str, float], unachieved: int = 0, where: str = "") -> list[str]:
+    """``undefined_rates`` issued as warnings (one ``warning:`` line each on the command
+    line); returns the lines."""
+    lines = undefined_rates(m, unachieved, where)
+    for line in lines:
+        warnings.warn(line, stacklevel=2)
+    return lines
+
+
+def require_judged(test: Sequence, unachieved: Sequence, where: str = "") -> None:
+    """ConfigError where no test trial is left to judge because every one was unachieved
+    (``unachieved``, the trials left out): nothing could be measured."""
+    if not test:
+        raise ConfigError(f"{where}every test trial was unachieved ({len(unachieved)} of {len(unachieved)}), "
+                          f"nothing to judge: {describe_unachieved(list(unachieved)) or 'no test trials'}")
 
 
 def format_confusion(matrix: np.ndarray, outcomes: Sequence[str]) -> str:

@@ -544,12 +544,45 @@ class FeatureVec:
     meta: dict = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class FeatureGives:
+    """What a feature's ``transform`` gives, declared before any trial is seen
+    (``Feature.gives()``; checked against a detector's needs by framework.compat):
+    ``form`` ``sequence`` (a FeatureSeq, one row per sample) or ``vector`` (one
+    FeatureVec per trial); ``quaternions`` (the rows hold declared quaternion blocks);
+    ``sample_labels`` (the sequences carry the trial's per-sample labels where the trial
+    has them); ``contents`` (named kinds of data a detector may need, e.g.
+    ``door_haptics``: tangential force over the opening angle); ``columns`` (the column
+    names where they are known before the data, else None)."""
+
+    form: str = "sequence"
+    quaternions: bool = False
+    sample_labels: bool = False
+    contents: frozenset[str] = frozenset()
+    columns: tuple[str, ...] | None = None
+
+    def __post_init__(self):
+        if self.form not in FORMS:
+            raise ValueError(f"FeatureGives form {self.form!r}; allowed: {', '.join(FORMS)}")
+        object.__setattr__(self, "contents", frozenset(self.contents))
+
+
+#: the forms of a feature's output: name -> how messages describe it
+FORMS = {"sequence": "sequences (FeatureSeq, one row per sample)", "vector": "one vector per trial (FeatureVec)"}
+
+
 class Feature(Plugin, ABC):
     """``transform(trial)`` gives a FeatureSeq (aligned with time) or a FeatureVec.
     ``requires`` names the trial signals it reads; a trial without them is refused with
-    a message naming what is needed and what the trial has."""
+    a message naming what is needed and what the trial has. ``gives()`` declares what
+    the output provides (FeatureGives; it may depend on the parameters), so a protocol
+    refuses a detector that cannot take it before simulating (framework.compat)."""
 
     requires: ClassVar[tuple[str, ...]] = ()
+
+    def gives(self) -> FeatureGives:
+        """What ``transform`` gives with these parameters (default: plain sequences)."""
+        return FeatureGives()
 
     def fit(self, trials: Sequence[Trial]) -> "Feature":
         return self
@@ -599,7 +632,20 @@ class Detector(Plugin, ABC):
     samples raises an alarm. ``monitor()`` streams the same rule sample by sample.
     """
 
+    #: what the feature must give (checked by framework.compat before simulating):
+    #: ``supervised`` needs the labels of failed training trials as well as successful ones;
     supervised: ClassVar[bool] = False
+    #: the forms of FeatureGives it takes (``sequence``, ``vector``);
+    accepts: ClassVar[tuple[str, ...]] = ("sequence",)
+    #: whether it needs declared quaternion blocks; per-sample labels; named contents
+    needs_quaternions: ClassVar[bool] = False
+    needs_sample_labels: ClassVar[bool] = False
+    needs_contents: ClassVar[tuple[str, ...]] = ()
+
+    def refuses(self, gives: "FeatureGives") -> str | None:
+        """Why these parameters cannot take what ``gives`` describes beyond the declared
+        needs (e.g. a parameter that must agree with the feature's), or None."""
+        return None
 
     # -- to implement ---------------------------------------------------------------------
     @abstractmethod
@@ -696,6 +742,7 @@ class SampleClassifier(Detector):
     """
 
     supervised: ClassVar[bool] = True
+    needs_sample_labels: ClassVar[bool] = True
     #: marks a per-sample classifier among the detectors (protocols and checks ask it)
     per_sample: ClassVar[bool] = True
     vote: tuple[int, int] | None = None

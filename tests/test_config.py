@@ -44,7 +44,9 @@ def test_every_option_composes_and_builds(group, option):
         # the default train_test protocol
         assert (group == "feature" and f"feature {option!r} needs" in str(exc)) or \
             (group == "task" and "no failure outcomes" in str(exc)) or \
-            (group == "detector" and "per-sample classifier" in str(exc)), exc
+            (group == "detector" and "per-sample classifier" in str(exc)) or \
+            (group in ("feature", "detector") and f"{group} {option!r}" in str(exc)  # framework.compat: a pair
+             and ("features that give it" in str(exc) or "is supervised" in str(exc))), exc  # that cannot work
         assert "\n" not in str(exc), exc
     assert "protocol" in ctx.used
 

@@ -21,6 +21,14 @@ class ZScore(Detector):
     ``samples`` (consecutive samples over ``k`` that raise an alarm)."""
 
     param_rules = {"k": positive, "samples": integer_at_least(1)}
+    # what the feature must give, checked before anything is simulated (framework.compat):
+    # sequences (FeatureSeq); no quaternion blocks, per-sample labels or named contents;
+    # one-class (supervised = True would need failed training trials too)
+    accepts = ("sequence",)
+    needs_quaternions = False
+    needs_sample_labels = False
+    needs_contents = ()
+    supervised = False
 
     def __init__(self, k: float = 6.0, samples: int = 3):
         self.k = k  # stored untouched, under its own name: get_params and clone read it back

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from framework.interfaces import Feature, FeatureSeq
+from framework.interfaces import Feature, FeatureGives, FeatureSeq
 from framework.params import non_negative
 
 
@@ -21,6 +21,10 @@ class ForceSpeed(Feature):
 
     def __init__(self, smoothing: int = 5):
         self.smoothing = smoothing
+
+    def gives(self) -> FeatureGives:
+        # what transform gives, declared before any trial (framework.compat checks the detector)
+        return FeatureGives("sequence", quaternions=False, sample_labels=False, columns=("force", "speed"))
 
     def transform(self, trial) -> FeatureSeq:
         self.check_trial(trial)  # a trial without a required signal: one line naming it

@@ -9,8 +9,11 @@ one seed. Register it under the entry-point group ``framework.protocols``;
 """
 from __future__ import annotations
 
+from framework import evaluation
+from framework.compat import check_pair
 from framework.interfaces import Protocol
 from framework.params import integer_at_least
+from framework.trial import split_unachieved
 
 
 class FalseAlarmRate(Protocol):
@@ -26,6 +29,9 @@ class FalseAlarmRate(Protocol):
         self._parts = {k: ctx.build(k) for k in ("robot", "backend", "task", "feature", "detector")}
         task = self._parts["task"]
         task.check_supported(self._parts["robot"], self._parts["backend"])
+        # the detector can take what the feature gives, trained on successful trials only
+        check_pair(self._parts["feature"], self._parts["detector"], failed_trials=False,
+                   source=f"{self.n_train} successful training trials")
         self._specs = {split: ctx.specs(task, {"success": n}, split)
                        for split, n in (("train", self.n_train), ("test", self.n_test))}
 
@@ -34,6 +40,8 @@ class FalseAlarmRate(Protocol):
         trials = {s: ctx.simulate(p["task"], p["robot"], p["backend"], specs, s) for s, specs in self._specs.items()}
         feature = p["feature"].fit(trials["train"])
         detector = p["detector"].fit([feature.transform(t) for t in trials["train"]])
-        alarms = [bool(detector.alarm(feature.transform(t)).any()) for t in trials["test"]]
+        test, left_out = split_unachieved(trials["test"])  # a trial whose success did not happen
+        evaluation.require_judged(test, left_out)  # no rate over zero trials
+        alarms = [bool(detector.alarm(feature.transform(t)).any()) for t in test]
         ctx.tracker.log_text("\n".join(map(str, alarms)) + "\n", "results/alarms.txt")
         return {"false_alarm_rate": sum(alarms) / len(alarms)}

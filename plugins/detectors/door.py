@@ -62,6 +62,17 @@ def _hold(curve: np.ndarray) -> np.ndarray:
 class _DoorDetector(Detector):
     """Shared parts: binning, the database of fitted vectors, the per-trial condition."""
 
+    #: haptic vectors or (angle, force) sequences of door openings (feature door_tangential)
+    accepts = ("vector", "sequence")
+    needs_contents = ("door_haptics",)
+
+    def refuses(self, gives) -> str | None:
+        if gives.form == "vector" and gives.columns is not None and len(gives.columns) != self.n_bins:
+            return (f"the feature's haptic vectors have {len(gives.columns)} angle bins, the detector's "
+                    f"bin_deg={self.bin_deg} and max_deg={self.max_deg} make {self.n_bins}; set detector.bin_deg "
+                    "and detector.max_deg as the feature's")
+        return None
+
     def _validate_extra(self) -> None:
         for name in ("bin_deg", "max_deg"):
             if positive(getattr(self, name)) is not None:

@@ -72,7 +72,7 @@ from numba.core.errors import NumbaError
 from scipy.spatial.transform import Rotation
 
 from framework.errors import ConfigError, InvalidInput
-from framework.interfaces import Feature, FeatureSeq
+from framework.interfaces import Feature, FeatureGives, FeatureSeq
 from framework.params import one_of, optional, positive
 from framework.trial import Trial
 
@@ -692,6 +692,9 @@ class CITR(Feature):
         if {"f", "t"} & set(vectors):
             out.append("wrench_B")
         return out
+
+    def gives(self) -> FeatureGives:
+        return FeatureGives("sequence")
 
     @property
     def requires(self) -> tuple[str, ...]:

@@ -34,7 +34,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from framework.errors import ConfigError
-from framework.interfaces import Feature, FeatureSeq, FeatureVec
+from framework.interfaces import Feature, FeatureGives, FeatureSeq, FeatureVec
 from framework.params import one_of, positive
 from framework.trial import Trial
 
@@ -215,6 +215,10 @@ class DoorTangential(Feature):
     def __init__(self, bin_deg: float = 1.0, max_deg: float = 36, online: bool = False,
                  sigma_r: float = 0.10, sigma_pos: float = 0.01):
         self._store_params(locals())
+
+    def gives(self) -> FeatureGives:
+        """One haptic vector per trial (``transform``): tangential force per angle bin."""
+        return FeatureGives("vector", contents={"door_haptics"}, columns=bin_columns(self.bin_deg, self.max_deg))
 
     def check_trial(self, trial: Trial) -> None:
         if all(s in trial.signals for s in RECORDED):

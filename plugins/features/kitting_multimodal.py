@@ -29,7 +29,7 @@ from typing import Sequence
 import numpy as np
 
 from framework.errors import ConfigError, InvalidInput
-from framework.interfaces import Feature, FeatureSeq
+from framework.interfaces import Feature, FeatureGives, FeatureSeq
 from framework.trial import Trial
 
 MODALITIES = ("wrench", "velocity", "tactile")
@@ -99,6 +99,10 @@ class KittingMultimodal(Feature):
         if "tactile" in self.modalities:
             need += list(self.tactile)
         return tuple(need)
+
+    def gives(self) -> FeatureGives:
+        """Sequences carrying the trial's per-sample labels (where it has them)."""
+        return FeatureGives("sequence", sample_labels=True, columns=self.columns)
 
     @property
     def columns(self) -> tuple[str, ...]:

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from framework.errors import ConfigError
-from framework.interfaces import Feature, FeatureSeq
+from framework.interfaces import Feature, FeatureGives, FeatureSeq
 from framework.params import optional, positive
 from framework.trial import Trial
 
@@ -33,6 +33,10 @@ class Signals(Feature):
     @property
     def requires(self) -> tuple[str, ...]:
         return tuple(self.signals)
+
+    def gives(self) -> FeatureGives:
+        """Sequences; quaternion blocks where a ``pose_*`` signal is among ``signals``."""
+        return FeatureGives("sequence", quaternions=any(s.startswith("pose") for s in self.signals))
 
     def transform(self, trial: Trial) -> FeatureSeq:
         self.check_trial(trial)

@@ -5,7 +5,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from framework.errors import ConfigError
-from framework.interfaces import Feature, FeatureSeq
+from framework.interfaces import Feature, FeatureGives, FeatureSeq
 from framework.params import optional, positive
 from framework.trial import Trial
 
@@ -38,6 +38,9 @@ class SkillFrame(Feature):
 
     def __init__(self, period: float | None = 0.001):
         self.period = period
+
+    def gives(self) -> FeatureGives:
+        return FeatureGives("sequence", quaternions=True, columns=COLUMNS)
 
     def transform(self, trial: Trial) -> FeatureSeq:
         self.check_trial(trial)

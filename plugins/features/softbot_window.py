@@ -40,7 +40,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from framework.errors import ConfigError, InvalidInput
-from framework.interfaces import Feature, FeatureSeq
+from framework.interfaces import Feature, FeatureGives, FeatureSeq
 from framework.params import integer_at_least, positive
 from framework.trial import Trial
 
@@ -258,6 +258,11 @@ class SoftbotWindow(Feature):
     def __init__(self, window: int = 11, differences: bool = True):
         self.window = window
         self.differences = differences
+
+    def gives(self) -> FeatureGives:
+        """Sequences carrying the trial's per-sample labels (where it has them); the
+        columns depend on the arm's dof."""
+        return FeatureGives("sequence", sample_labels=True)
 
     def step_width(self, dof: int = 6) -> int:
         """Columns of one step of a ``dof``-joint arm."""

@@ -48,6 +48,7 @@ import time
 
 import numpy as np
 
+from framework.compat import check_pair
 from framework.errors import ConfigError
 from framework.interfaces import Protocol
 from framework.params import in_range, integer_at_least
@@ -175,6 +176,9 @@ class KittingPaper(Protocol):
             else ctx.build("feature")
         if ctx.selected("feature") not in (None, "kitting_multimodal"):
             raise ConfigError(f"kitting_paper needs feature=kitting_multimodal, got feature={ctx.selected('feature')}")
+        for name in self.detectors:  # trained on nominal executions only
+            check_pair(self._feature, ctx.build("detector", name, **self.detector_params.get(name, {})),
+                       failed_trials=False, source="kitting_paper's training trials (nominal executions)")
         if ctx.selected("dataset"):
             self._dataset = ctx.build("dataset")
             self._task = None

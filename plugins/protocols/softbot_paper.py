@@ -63,6 +63,7 @@ import time
 
 import numpy as np
 
+from framework.compat import check_pair
 from framework.errors import ConfigError
 from framework.interfaces import Protocol
 from framework.params import in_range, integer_at_least, optional
@@ -235,7 +236,9 @@ class SoftbotPaper(Protocol):
             raise ConfigError(f"softbot_paper needs detector=softbot, got detector={ctx.selected('detector')}")
         self._feature_params = feature.get_params()
         for a in self.architectures:
-            self._detector(ctx, a).validate()
+            det = self._detector(ctx, a)
+            det.validate()
+            check_pair(feature, det, sample_labels=True, source="the lead-through trials")
         if self.other:
             self._other_robot = ctx.build("robot", self.other["robot"])
             self._task.check_run(self._other_robot, self._backend, "success")

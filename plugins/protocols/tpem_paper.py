@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from framework import evaluation
+from framework.compat import check_pair, needs_failed_trials
 from framework.errors import ConfigError
 from framework.interfaces import Protocol, persistent
 from framework.params import clone, integer_at_least
@@ -74,10 +75,11 @@ class TPEMPaper(Protocol):
         self._backend = ctx.build("backend")
         self._tasks = {name: ctx.build("task", name) for name in self.tasks}
         self._detectors = {name: ctx.build("detector", name) for name in self.detectors}
-        supervised = [n for n, d in self._detectors.items() if d.supervised]
-        if supervised and self.n_train_failed == 0:
-            raise ConfigError(f"detector {supervised[0]!r} is supervised: set protocol.n_train_failed > 0")
         self._feature = ctx.build("feature")
+        for det in self._detectors.values():  # supervised detectors get the failed training trials too
+            check_pair(self._feature, det, failed_trials=needs_failed_trials(det) and self.n_train_failed > 0,
+                       source=f"the protocol's training trials (protocol.n_train_failed={self.n_train_failed})",
+                       add_failed="protocol.n_train_failed=20")
         tests = dict(DEFAULT_TEST, **(self.test or {}))
         self._specs = {}
         for name, task in self._tasks.items():
@@ -125,6 +127,8 @@ class TPEMPaper(Protocol):
                 metrics[f"{key[0]}.trials_unachieved_{key[1]}"] = float(len(out))
             if key[1] == "train" and not trials[key]:
                 raise ConfigError(f"task {key[0]!r}: no training trial reached its requested outcome")
+            if key[1] == "test":
+                evaluation.require_judged(trials[key], out, where=f"task {key[0]!r}: ")
 
         # features in this process, then every (task, detector) fitted and judged in the
         # worker pool: each fit is seeded by its own parameters, so the numbers do not
@@ -140,10 +144,17 @@ class TPEMPaper(Protocol):
         done = ctx.map(_fit_and_judge, fits, desc="fitting and judging detectors",
                        cost=lambda fit: _FIT_COST.get(fit[1], 0.05) * sum(len(x.t) for x in fit[3]))
 
+        self._undefined = []
         for (tname, dname, *_), (det, results, fit_s) in zip(fits, done):
             task, test, test_x = self._tasks[tname], trials[(tname, "test")], features[tname]["test"]
             outcomes = [o for o in task.outcomes if any(t.label == o for t in test)]
             m = evaluation.metrics(results)
+            if dname == next(iter(self._detectors)):  # one test set per task: said once, not per detector
+                left = len(self._unachieved.get((tname, "test"), []))
+                self._undefined += evaluation.warn_undefined(m, left, where=f"task {tname!r}: ")
+                for key in ("test_trials_success", "test_trials_failure"):
+                    metrics[f"{tname}.{key}"] = m[key]
+                metrics[f"{tname}.unachieved"] = float(left)
             matrix = evaluation.confusion_matrix(results, outcomes)
             matrices[(tname, dname)] = (matrix, outcomes)
             row = {"task": tname, "detector": dname, "fit_s": fit_s, **m,
@@ -228,8 +239,8 @@ class TPEMPaper(Protocol):
         for r in self.rows:
             lat = r.get("latency_median")
             lines.append(f"{r['task']:<7}{r['detector']:<13}"
-                         f"{pct(r['missed_failures']):>12} | {pct(r['paper_missed_failures']):>6}"
-                         f"{pct(r['false_alarms']):>12} | {pct(r['paper_false_alarms']):>6}"
+                         f"{pct(r.get('missed_failures')):>12} | {pct(r['paper_missed_failures']):>6}"
+                         f"{pct(r.get('false_alarms')):>12} | {pct(r['paper_false_alarms']):>6}"
                          f"{'' if lat is None else f'{lat:8.3f} s':>10}")
         if "screw.first_turn_share_of_successes" in metrics:
             lines.append(f"screw: thread found on the first revolution in "
@@ -241,6 +252,7 @@ class TPEMPaper(Protocol):
         for (tname, split), out in sorted(getattr(self, "_unachieved", {}).items()):
             lines.append(f"{tname} {split}: left out, requested outcome not reached ({len(out)}): "
                          + describe_unachieved(out))
+        lines += [f"undefined: {line}" for line in getattr(self, "_undefined", [])]
         lines.append(f"total {metrics.get('time_total_s', float('nan')):.0f} s")
         return "\n".join(lines)
 

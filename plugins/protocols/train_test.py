@@ -19,6 +19,7 @@ import io
 from tqdm.auto import tqdm
 
 from framework import evaluation
+from framework.compat import check_pair
 from framework.errors import ConfigError
 from framework.experiment import outcome_counts
 from framework.interfaces import Protocol
@@ -59,6 +60,7 @@ class TrainTest(Protocol):
                 f"{source.names['robot']!r} does not give on task {source.names['task']!r} "
                 f"(it gives {', '.join(sorted(source.provided))})"
             )
+        check_pair(self._feature, self._detector, failed_trials=source.failed_trials, source=source.train_source)
         self._source = source
         self._names = dict(source.names, feature=self._feature.plugin_name, detector=self._detector.plugin_name)
 
@@ -88,6 +90,10 @@ class TrainTest(Protocol):
         self._matrix = evaluation.confusion_matrix(self._results, source.outcomes)
         metrics = evaluation.metrics(self._results)
         metrics.update({"time_trials_s": t_trials, "time_fit_s": t_fit, **source.metrics()})
+        # a rate over an outcome the test set lacks is undefined: said, never logged as a number
+        self._undefined = evaluation.warn_undefined(metrics, int(metrics.get("unachieved", 0)))
+        if self._undefined:
+            tracker.log_text("\n".join(self._undefined) + "\n", "results/undefined_rates.txt")
         tracker.log_text(_results_csv(self._results), "results/trials.csv")
         tracker.log_text(evaluation.format_confusion(self._matrix, source.outcomes), "results/confusion.txt")
         tracker.log_model(detector, feature)
@@ -134,10 +140,11 @@ class TrainTest(Protocol):
             "",
             evaluation.format_confusion(self._matrix, source.outcomes),
             "",
-            f"missed failures  {_pct(metrics['missed_failures_count'], metrics['n_failed'])}"
+            f"missed failures  {_pct(metrics['missed_failures_count'], metrics['n_failed'], 'failed')}"
             "   (failed executions judged successful)",
-            f"false alarms     {_pct(metrics['false_alarms_count'], metrics['n_successful'])}"
+            f"false alarms     {_pct(metrics['false_alarms_count'], metrics['n_successful'], 'successful')}"
             "   (successful executions judged failed)",
+            *(f"undefined        {line}" for line in getattr(self, "_undefined", [])),
         ]
         if "latency_median" in metrics:
             lines.append(f"latency          onset to first alarm: median {metrics['latency_median']:.3f} s, "
@@ -155,16 +162,13 @@ class SimulatedTrials:
         if protocol.test_robot:
             self.test_robot = ctx.build("robot", **dict(protocol.test_robot))
             self.test_robot.validate()
-        detector = protocol._detector
         self.train_counts = outcome_counts(protocol.train, self.task, "train")
         self.test_counts = outcome_counts(protocol.test, self.task, "test")
         if sum(self.train_counts.values()) < 1:
             raise ConfigError("protocol.train has zero training trials; allowed: at least 1 (e.g. protocol.train.success=20)")
-        if not detector.supervised and any(not is_success(o) for o in self.train_counts):
-            raise ConfigError(
-                f"detector {detector.plugin_name!r} is one-class: it trains on successful trials only, "
-                f"but protocol.train asks for {', '.join(o for o in self.train_counts if not is_success(o))}"
-            )
+        # what the training trials give the detector (framework.compat.check_pair)
+        self.failed_trials = any(not is_success(o) for o in self.train_counts)
+        self.train_source = "protocol.train (" + ", ".join(f"{o} {n}" for o, n in self.train_counts.items()) + ")"
         if sum(self.test_counts.values()) < 1:
             raise ConfigError("protocol.test has zero test trials; allowed: at least 1")
         self.specs_train = ctx.specs(self.task, self.train_counts, "train")
@@ -182,8 +186,10 @@ class SimulatedTrials:
         train, out_train = split_unachieved(train)
         test, out_test = split_unachieved(test)
         self.unachieved = out_train + out_test
+        self.unachieved_test = len(out_test)
         if not train:
             raise ConfigError(f"no training trial reached its requested outcome: {describe_unachieved(out_train)}")
+        evaluation.require_judged(test, out_test)
         if self.unachieved:  # the counts of what is used
             self.train_counts, self.test_counts = _tally(train), _tally(test)
         self.outcomes = [o for o in self.task.outcomes if o in self.requested_test]
@@ -202,7 +208,8 @@ class SimulatedTrials:
     def metrics(self) -> dict[str, float]:
         cache = self.ctx.cache
         return {"trials_simulated": float(cache.misses), "trials_from_cache": float(cache.hits),
-                "trials_unachieved": float(len(getattr(self, "unachieved", [])))}
+                "trials_unachieved": float(len(getattr(self, "unachieved", []))),
+                "unachieved": float(getattr(self, "unachieved_test", 0))}  # test trials left out
 
 
 class DatasetTrials:
@@ -218,6 +225,9 @@ class DatasetTrials:
         self.seed = ctx.seed
         self.train_request = {str(k): int(v) for k, v in dict(protocol.train or {}).items()}
         name = self.dataset.plugin_name
+        # failed training trials: known where protocol.train asks for them, else only once read
+        self.failed_trials = True if any(n > 0 and not is_success(o) for o, n in self.train_request.items()) else None
+        self.train_source = f"protocol.train of dataset {name!r}"
         self.names = {"task": name, "robot": "recorded", "backend": "-", "dataset": name}
 
     def load(self):
@@ -280,5 +290,5 @@ def _results_csv(results) -> str:
     return buf.getvalue()
 
 
-def _pct(n: float, d: float) -> str:
-    return f"{int(n)}/{int(d)} ({100 * n / d:.1f} %)" if d else "n/a"
+def _pct(n: float, d: float, outcome: str) -> str:
+    return f"{int(n)}/{int(d)} ({100 * n / d:.1f} %)" if d else f"undefined (no {outcome} test trial)"

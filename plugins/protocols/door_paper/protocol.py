@@ -8,6 +8,7 @@ import time
 
 from tqdm.auto import tqdm
 
+from framework.compat import check_pair
 from framework.errors import ConfigError
 from framework.interfaces import Protocol
 from framework.params import in_range, integer_at_least, one_of, optional, positive
@@ -70,6 +71,8 @@ class DoorPaper(Protocol):
         self._feature = feature
         self._detectors = {name: ctx.build("detector", name, bin_deg=feature.bin_deg, max_deg=feature.max_deg)
                            for name in DETECTORS}
+        for det in self._detectors.values():  # fitted on the collision-free openings
+            check_pair(feature, det, failed_trials=False, source="door_paper's collision-free openings")
         self._dataset = ctx.build("dataset") if ctx.selected("dataset") else None
         if self._dataset is None:
             self._check_simulation(ctx)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections import defaultdict
 
 import numpy as np
@@ -120,7 +121,11 @@ def table1(ctx, paper, anomalous, nominal, vecs, feature, detectors, tracker) ->
     for (name, op), (value, rate, n, met) in sorted(operating_points.items()):
         par = base[name].parameter
         out[f"table1_{name}_op{op}_operating_point"] = value
-        out[f"table1_{name}_op{op}_nominal_false_alarms"] = rate
+        if n:  # a rate over no collision-free opening is undefined, not 0
+            out[f"table1_{name}_op{op}_nominal_false_alarms"] = rate
+        else:
+            warnings.warn(f"door_paper Table 1: no collision-free opening to set {name}'s operating point at "
+                          f"operation {op}: its false-alarm rate is undefined and not logged", stacklevel=2)
         lines.append(f"# {name} op{op} at {par} = {value:g}: {round(rate * n)}/{n} collision-free openings alarm"
                      + ("" if met else f" (the sweep's end; none of its values keeps to "
                                        f"{100 * paper.table1_false_alarms:g} %)"))
