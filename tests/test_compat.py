@@ -120,6 +120,36 @@ def test_every_registered_pair_is_refused_before_simulating_or_runs():
     assert ("door_tangential", "door_prob") in accepted and ("skill_frame", "door_prob") in refused
 
 
+def _trials_for(fname: str):
+    """Trials that carry what registered feature ``fname`` reads (the toy arcs, or the
+    lead-through and kitting trials of their own tests, which label their samples)."""
+    if fname == "softbot_window":
+        from softbot_synthetic import lead_trial
+        return [lead_trial(1, n=120)]
+    if fname == "kitting_multimodal":
+        from test_kitting_multimodal import kitting_trial
+        return [kitting_trial(seed=1)]
+    return synthetic_trials(2)
+
+
+@pytest.mark.parametrize("fname", registry.available("feature"))
+def test_a_feature_gives_what_it_declares(fname):
+    """The pair test trusts ``gives()``: every registered feature's transform has the
+    declared form, quaternion blocks, per-sample labels and columns."""
+    feature = construct("feature", fname, {})
+    trials = _trials_for(fname)
+    gives = feature.fit(trials).gives()
+    for tr in trials:
+        x = feature.transform(tr)
+        assert isinstance(x, FeatureSeq if gives.form == "sequence" else FeatureVec), (fname, type(x))
+        if isinstance(x, FeatureSeq):
+            assert bool(x.quaternions) == gives.quaternions, (fname, x.quaternions)
+            if tr.sample_labels is not None:
+                assert (x.sample_labels is not None) == gives.sample_labels, fname
+        if gives.columns is not None:
+            assert tuple(x.columns) == tuple(gives.columns), fname
+
+
 def _no_simulation(monkeypatch):
     import framework.cache
 
