@@ -1,8 +1,9 @@
 """Trial generation with a cache keyed by the resolved task, robot and backend config,
 the outcome and the seed: the same config and seed never simulate twice.
 
-Files are written atomically by ``Trial.save``; a cache file that cannot be read is
-reported by name, discarded and regenerated.
+Files are written atomically by ``Trial.save``, readable by the group (a shared cache);
+a cache file that was read and is malformed is reported by name, discarded and
+regenerated; one that cannot be opened is never deleted (``TrialCache``).
 """
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import hashlib
 import json
 import logging
 import os
+import tempfile
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +20,7 @@ from typing import Any, Sequence
 import numpy as np
 from tqdm.auto import tqdm
 
-from framework.errors import CorruptFileError, SimulationDiverged
+from framework.errors import CorruptFileError, SimulationDiverged, StorageError
 from framework.trial import FORMAT_VERSION, UNACHIEVED, Trial
 
 log = logging.getLogger(__name__)
@@ -48,34 +50,80 @@ def cache_key(config: dict[str, Any], spec: TrialSpec) -> str:
     return hashlib.sha256(payload.encode()).hexdigest()
 
 
+def check_writable(folder: str | os.PathLike, what: str, remedy: str = "") -> None:
+    """StorageError ``cannot write <what> <folder>: <problem> (<remedy>)`` unless a file
+    can be created and written in ``folder``, or, where it does not exist yet, in its
+    nearest existing parent (nothing is created: a probe file is written and removed)."""
+    folder = probe_in = Path(folder)
+    try:
+        while not probe_in.exists() and probe_in != probe_in.parent:
+            probe_in = probe_in.parent
+        fd, probe = tempfile.mkstemp(dir=probe_in, prefix=".probe-", suffix=".tmp")
+        try:
+            os.write(fd, b"probe")
+        finally:
+            os.close(fd)
+            os.unlink(probe)
+    except OSError as exc:
+        raise StorageError.of(exc, f"write {what} {folder}", remedy) from exc
+
+
 class TrialCache:
+    """Trial files under ``root/trials``. A file that was read and is malformed is
+    reported, deleted and regenerated; one that cannot be opened or read (another
+    user's file without group read permission, an I/O error) is never deleted: a
+    warning names it, the trial is simulated and the file is left as it is. A folder
+    or file system that cannot take a trial (read-only, full) is one StorageError
+    naming the folder, at start-up (``check``) or when a trial is written."""
+
+    REMEDY = "set cache.dir=<a writable folder> or cache.enabled=false"
+
     def __init__(self, root: str | os.PathLike | None, enabled: bool = True):
         self.root = Path(root) if root is not None else None
         self.enabled = enabled and root is not None
         self.hits = 0
         self.misses = 0
         self.discarded: list[str] = []
+        self.unreadable: list[str] = []
 
     def path(self, key: str) -> Path:
         return self.root / "trials" / key[:2] / f"{key}.npz"
+
+    def check(self) -> None:
+        """Before simulating: a probe file in the cache folder (framework.cache.check_writable),
+        so a read-only or full file system is one error line now, not a failure later."""
+        if self.enabled:
+            check_writable(self.root / "trials", "the trial cache", self.REMEDY)
 
     def get(self, key: str) -> Trial | None:
         if not self.enabled:
             return None
         p = self.path(key)
-        if not p.exists():
-            return None
         try:
             return Trial.load(p)
+        except FileNotFoundError:
+            return None
         except CorruptFileError as exc:
             log.warning("corrupt cache file discarded and regenerated: %s", exc)
             self.discarded.append(str(p))
             p.unlink(missing_ok=True)
             return None
+        except StorageError as exc:
+            log.warning("%s; the trial is simulated again and the file left as it is (make it readable to "
+                        "this user, e.g. chmod g+r, or %s)", exc, self.REMEDY)
+            self.unreadable.append(str(p))
+            return None
 
     def put(self, key: str, trial: Trial) -> None:
-        if self.enabled:
-            trial.save(self.path(key))
+        if not self.enabled:
+            return
+        p = self.path(key)
+        if str(p) in self.unreadable:  # another's file this user cannot read: not replaced
+            return
+        try:
+            trial.save(p)
+        except OSError as exc:
+            raise StorageError.of(exc, f"write the trial cache {self.root / 'trials'}", self.REMEDY) from exc
 
 
 def _simulate(task, robot, backend, spec: TrialSpec) -> Trial:

@@ -112,6 +112,35 @@ def precompose(argv: list[str]) -> None:
         GlobalHydra.instance().clear()
 
 
+def check_output_dir(argv: list[str]) -> None:
+    """Hydra creates its output folder (``hydra.run.dir``, a sweep's ``hydra.sweep.dir``)
+    before the task runs: where it cannot (a read-only working directory), one line now
+    instead of Hydra's traceback. Skipped with Hydra's flags (``--cfg`` runs no job)."""
+    if any(a.startswith("-") and a not in ("-m", "--multirun") for a in argv):
+        return
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from omegaconf import OmegaConf
+
+    key = "hydra.sweep.dir" if any(a in ("-m", "--multirun") for a in argv) else "hydra.run.dir"
+    try:
+        GlobalHydra.instance().clear()
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
+            cfg = compose("config", overrides=[a for a in argv if a.lstrip("+~").startswith(("hydra.", "hydra/"))],
+                          return_hydra_config=True)
+        folder = OmegaConf.select(cfg, key)
+    except Exception:  # Hydra reports a bad hydra.* override itself
+        return
+    finally:
+        GlobalHydra.instance().clear()
+    from framework.cache import check_writable
+
+    try:
+        check_writable(folder, "Hydra's output folder", f"run from a writable working directory, or set {key}=<a writable folder>")
+    except FrameworkError as exc:
+        _fail(str(exc))
+
+
 def _task(cfg) -> None:
     from framework.experiment import run_experiment
 
@@ -119,6 +148,8 @@ def _task(cfg) -> None:
         run_experiment(cfg)
     except FrameworkError as exc:
         _fail(str(exc))
+    except OSError as exc:  # the file system mid-run (full, read-only): the path and the problem
+        _fail(f"{exc.filename or 'file system'}: {(exc.strerror or str(exc)).lower()}")
 
 
 def _warning_line(message, category, filename, lineno, line=None) -> str:
@@ -139,6 +170,7 @@ def main(argv: list[str] | None = None) -> None:
     check_overrides(argv)
     registry.register_configs(CONF_DIR)
     precompose(argv)
+    check_output_dir(argv)
 
     import hydra
 

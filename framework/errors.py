@@ -13,6 +13,17 @@ class CorruptFileError(FrameworkError, ValueError):
     """A file that exists but cannot be read as what it claims to be."""
 
 
+class StorageError(FrameworkError):
+    """A file or folder that cannot be read or written (permissions, a read-only or full
+    file system): one line naming the path, the problem and what to set instead."""
+
+    @classmethod
+    def of(cls, exc: OSError, what: str, remedy: str = "") -> "StorageError":
+        """``cannot <what>: <the OS's problem, e.g. read-only file system> (<remedy>)``."""
+        problem = (exc.strerror or str(exc) or type(exc).__name__).lower()
+        return cls(f"cannot {what}: {problem}" + (f" ({remedy})" if remedy else ""))
+
+
 class InvalidInput(FrameworkError, ValueError):
     """A stream sample that is NaN, infinite or of the wrong shape."""
 

@@ -9,14 +9,17 @@ plugin parameter named ``seed`` follows it (``${seed}``) unless set on its own.
 """
 from __future__ import annotations
 
+import os
 import time
 import warnings
+from pathlib import Path
 from typing import Any
+from urllib.parse import urlparse
 
 from omegaconf import DictConfig, OmegaConf
 
 from framework import registry
-from framework.cache import TrialCache, TrialSpec, trial_seed
+from framework.cache import TrialCache, TrialSpec, check_writable, trial_seed
 from framework.errors import ConfigError
 from framework.params import integer_at_least
 from framework.trial import UNACHIEVED, is_success
@@ -253,6 +256,30 @@ def _warn_ignored(cfg: DictConfig, used: set[str], protocol: str) -> None:
                           "run's params", stacklevel=2)
 
 
+def check_store(tracking) -> None:
+    """Before simulating: the folder of a local MLflow store (``sqlite:///<file>``, a
+    ``file:`` URI or a path; the default is ``mlflow.db`` in the working directory) takes
+    a probe file, else one StorageError naming it. Remote stores are not probed."""
+    if not tracking.get("enabled", True):
+        return
+    uri = tracking.get("uri") or os.environ.get("MLFLOW_TRACKING_URI")
+    if not uri:
+        import mlflow
+
+        uri = mlflow.get_tracking_uri()
+    uri = str(uri)
+    if uri.startswith("sqlite:///"):
+        folder = Path(uri[len("sqlite:///"):]).parent
+    elif uri.startswith("file:"):
+        folder = Path(urlparse(uri).path)
+    elif "://" not in uri:
+        folder = Path(uri)
+    else:
+        return
+    check_writable(folder, "the MLflow store's folder", "run from a writable working directory, or set "
+                   "tracking.uri=sqlite:///<a writable folder>/mlflow.db, or tracking=none")
+
+
 def run_experiment(cfg: DictConfig) -> dict[str, Any]:
     """Build the protocol, check it, run it in one MLflow run and print its summary.
     Returns ``metrics``, ``run_id``, ``protocol`` and the protocol's own ``outputs()``."""
@@ -262,6 +289,8 @@ def run_experiment(cfg: DictConfig) -> dict[str, Any]:
     ctx = Context(cfg)
     protocol = ctx.build("protocol")
     protocol.check(ctx)  # everything checkable before any simulation
+    ctx.cache.check()  # the folders written to: one line now, not a traceback mid-run
+    check_store(cfg.tracking)
     _warn_ignored(cfg, ctx.used, protocol.plugin_name)
     tracking = cfg.tracking
     experiment = tracking.get("experiment", "framework")

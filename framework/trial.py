@@ -18,7 +18,7 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
+import secrets
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,7 +27,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from framework.errors import CorruptFileError
+from framework.errors import CorruptFileError, StorageError
 
 FORMAT_VERSION = 1
 
@@ -150,7 +150,10 @@ class Trial:
 
     # -- persistence -------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> Path:
-        """Write atomically (temporary file + rename): a crash never leaves half a file."""
+        """Write atomically (temporary file + rename): a crash never leaves half a file.
+        The file gets the mode a plain ``open`` gives (0o666 less the umask, so a group
+        shares a cache); an OSError (a read-only or full file system) propagates after
+        the temporary file is removed."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         header = {
@@ -165,7 +168,7 @@ class Trial:
             arrays[f"s{i}"] = self.signals[name]
         if self.sample_labels is not None:
             arrays["sample_labels"] = self.sample_labels
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+        fd, tmp = _create_temporary(path)
         try:
             with os.fdopen(fd, "wb") as fh:
                 np.savez(fh, **arrays)
@@ -178,9 +181,18 @@ class Trial:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Trial":
+        """The trial saved at ``path``. FileNotFoundError where there is none;
+        StorageError where it cannot be opened or read (permissions, an I/O error): the
+        file may be fine; CorruptFileError only where it was read and is not a trial file."""
         path = Path(path)
         try:
-            with np.load(path, allow_pickle=False) as z:
+            fh = open(path, "rb")
+        except FileNotFoundError:
+            raise
+        except OSError as exc:
+            raise StorageError.of(exc, f"read the trial file {path}") from exc
+        try:
+            with fh, np.load(fh, allow_pickle=False) as z:
                 header = json.loads(bytes(z["__header__"]).decode())
                 if header.get("format") != FORMAT_VERSION:
                     raise ValueError(f"unknown trial format {header.get('format')!r}")
@@ -193,10 +205,23 @@ class Trial:
                     onset=header["onset"],
                     meta=header["meta"],
                 )
-        except FileNotFoundError:
-            raise
-        except (OSError, ValueError, KeyError, zipfile.BadZipFile, json.JSONDecodeError, EOFError) as exc:
+        except OSError as exc:  # reading failed: not evidence that the file is malformed
+            raise StorageError.of(exc, f"read the trial file {path}") from exc
+        except (ValueError, KeyError, zipfile.BadZipFile, json.JSONDecodeError, EOFError) as exc:
             raise CorruptFileError(f"{path}: not a readable trial file ({exc})") from exc
+
+
+def _create_temporary(path: Path) -> tuple[int, str]:
+    """A new file beside ``path`` opened for writing, created with mode 0o666 as ``open``
+    does (the kernel applies the umask and the folder's default ACL; tempfile would give
+    0o600, which no one else may read)."""
+    for _ in range(100):
+        tmp = str(path.with_name(f"{path.name}.{secrets.token_hex(6)}.tmp"))
+        try:
+            return os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666), tmp
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free temporary name beside {path}")
 
 
 def _same_float(a, b) -> bool:
