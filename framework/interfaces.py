@@ -7,6 +7,7 @@ pybullet; a pose is position (3) followed by a quaternion (4).
 """
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Sequence
@@ -589,6 +590,67 @@ def check_finite(x: np.ndarray, what: str = "sample") -> None:
         raise InvalidInput(f"invalid input: {what} contains NaN or inf (at index {bad[0].tolist()})")
 
 
+#: a streamed quaternion block whose norm differs from 1 by more than this is refused
+QUATERNION_TOLERANCE = 1e-3
+
+
+def check_sample(t: Any, x_t: Any, previous: float = -np.inf, columns: int | None = None,
+                 quaternions: Sequence[int] = (), max_gap: float | None = None) -> tuple[float, np.ndarray]:
+    """The one check of a streamed sample, used by every Monitor: ``(t, x)`` as a float
+    and a float vector, or InvalidInput (one line naming the value) where the time stamp
+    is not a number, not finite, not after ``previous`` (the last accepted one: time
+    stamps increase strictly) or, with ``max_gap`` (s), more than ``max_gap`` after it;
+    where the sample is not a vector of numbers (None, a string, a dict, a scalar), has
+    not ``columns`` values, holds NaN or inf, or where a quaternion block (4 columns from
+    each start in ``quaternions``, x y z w) is not of unit norm within
+    QUATERNION_TOLERANCE (an all-zero block included). No limit on the rate: a recorded
+    log at any rate passes; only ``max_gap``, where the caller sets it, bounds a jump."""
+    if type(t) is not float:  # the common case first: a Python float (np.float64 is one)
+        if isinstance(t, (bool, str, bytes)) or np.ndim(t) != 0:
+            raise InvalidInput(f"invalid input: time stamp {t!r} is not a number")
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            raise InvalidInput(f"invalid input: time stamp {t!r} is not a number") from None
+    if not math.isfinite(t):
+        raise InvalidInput(f"invalid input: time stamp t={t} is not finite")
+    if t <= previous:
+        how = "repeats" if t == previous else "goes back"
+        raise InvalidInput(f"invalid input at t={t}: time stamp {how} (previous {previous}); time stamps must increase")
+    if max_gap is not None and math.isfinite(previous) and t - previous > max_gap:
+        raise InvalidInput(f"invalid input at t={t}: {t - previous:.6g} s after the previous sample at {previous}, "
+                           f"more than max_gap={max_gap} s")
+    if type(x_t) is np.ndarray and x_t.dtype == np.float64:
+        x = x_t
+    else:
+        try:
+            x = np.asarray(x_t)
+        except ValueError:  # ragged nested lists
+            raise InvalidInput(f"invalid input at t={t}: sample {_short(x_t)} is not a vector of numbers") from None
+        if x.dtype.kind not in "biuf":
+            raise InvalidInput(f"invalid input at t={t}: sample {_short(x_t)} is not a vector of numbers")
+        x = x.astype(float, copy=False)
+    if x.ndim != 1 or (columns is not None and x.shape[0] != columns):
+        want = f"expected {columns} values" if columns is not None else "expected a vector"
+        raise InvalidInput(f"invalid input at t={t}: {want}, got {_short(x_t)} of shape {x.shape}")
+    v = x.tolist()  # Python floats: a few of them are checked faster than by numpy calls
+    if not all(map(math.isfinite, v)):
+        bad = next(i for i, e in enumerate(v) if not math.isfinite(e))
+        raise InvalidInput(f"invalid input at t={t}: sample contains NaN or inf (value {v[bad]} at column {bad})")
+    for q0 in quaternions:
+        qx, qy, qz, qw = v[q0:q0 + 4]
+        norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+        if abs(norm - 1.0) > QUATERNION_TOLERANCE:
+            raise InvalidInput(f"invalid input at t={t}: quaternion at columns {q0}..{q0 + 3} {v[q0:q0 + 4]} has norm "
+                               f"{norm:.6g}; a unit quaternion is expected (within {QUATERNION_TOLERANCE})")
+    return t, x
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 class Detector(Plugin, ABC):
     """scikit-learn style anomaly detector.
 
@@ -642,17 +704,41 @@ class Detector(Plugin, ABC):
 class Monitor:
     """Online use of a fitted detector: ``update(t, x_t)`` once per sample returns True
     while an alarm is raised. Gives exactly the alarms of ``Detector.alarm`` on the
-    same samples. A NaN or inf sample raises InvalidInput (never a silent 'no alarm')."""
+    same samples. Every sample passes ``check_sample`` first (``accept``): a time stamp
+    that does not increase or is not finite, a sample that is not a vector of the
+    fitted detector's ``columns_`` numbers, holds NaN or inf, or whose quaternion
+    blocks (the detector's ``quaternion_columns_``) are not of unit norm raises
+    InvalidInput (never a silent 'no alarm'); without ``columns_`` the first sample
+    fixes the width. ``max_gap`` (s, default None: no limit)
+    also refuses a time stamp more than that after the previous one (a stalled or
+    reordered stream); set it on the monitor for a stream of known rate."""
+
+    #: the most seconds between two samples (None: any; a log at any rate passes)
+    max_gap: float | None = None
 
     def __init__(self, detector: Detector):
         self.detector = detector
         self._thr = detector.threshold
         self._len = detector.persistence
+        cols = getattr(detector, "columns_", None)
+        self.columns: int | None = None if cols is None else len(cols)
+        self.quaternions: tuple[int, ...] = tuple(getattr(detector, "quaternion_columns_", ()))
         self.reset()
 
     def reset(self) -> None:
+        """Start a new trial: no run of exceeding samples, no alarms, any time stamp next."""
         self._run = None
+        self._last_t = -np.inf
         self.alarms: list[float] = []  # time stamps where an alarm was raised
+
+    def accept(self, t: Any, x_t: Any) -> tuple[float, np.ndarray]:
+        """``check_sample`` against this monitor's previous time stamp and the fitted
+        layout; records ``t`` as the previous one. Every ``update`` calls it first."""
+        t, x = check_sample(t, x_t, self._last_t, self.columns, self.quaternions, self.max_gap)
+        self._last_t = t
+        if self.columns is None:  # a detector without columns_: the first sample fixes the width
+            self.columns = x.shape[0]
+        return t, x
 
     def enter_phase(self, name: str, t: float) -> None:
         """The skill's program entered phase ``name`` at time ``t`` (s), as listed in a
@@ -663,9 +749,7 @@ class Monitor:
         return self.detector._score_rows(np.array([t], float), x[None, :])[0]
 
     def update(self, t: float, x_t: Any) -> bool:
-        x = np.asarray(x_t, dtype=float)
-        if not np.isfinite(x).all() or not np.isfinite(t):
-            raise InvalidInput(f"invalid input at t={t}: sample contains NaN or inf")
+        t, x = self.accept(t, x_t)
         s = self.score_sample(t, x)
         exceed = s > self._thr
         if self._run is None:
@@ -777,9 +861,7 @@ class ClassifierMonitor(Monitor):
         self._buf: list[int] = []
 
     def classify(self, t: float, x_t: Any) -> int:
-        x = np.asarray(x_t, dtype=float)
-        if not np.isfinite(x).all() or not np.isfinite(t):
-            raise InvalidInput(f"invalid input at t={t}: sample contains NaN or inf")
+        t, x = self.accept(t, x_t)
         c = int(self.detector._decide_rows(np.array([t], float), x[None, :])[0])
         vote = self.detector.vote
         if vote is None:

@@ -171,11 +171,13 @@ def test_pickle_round_trip_keeps_scores_and_monitor(name, fitted):
 
 def test_monitor_refuses_bad_samples(fitted):
     mon = fitted["hmm"].monitor()
-    mon.update(0.0, np.zeros(13))
+    x = np.zeros(13)
+    x[6] = 1.0  # the identity quaternion (an all-zero one is refused)
+    mon.update(0.0, x)
     with pytest.raises(InvalidInput, match="expected 13 values"):
-        mon.update(0.001, np.zeros(12))
+        mon.update(0.001, x[:12])
     with pytest.raises(InvalidInput, match="must increase"):
-        mon.update(0.0, np.zeros(13))
+        mon.update(0.0, x)
 
 
 @pytest.mark.parametrize("cls, param, value", [

@@ -1,7 +1,8 @@
-"""File-system errors (a read-only working directory or cache, a full disk) and cache
-files a group can share."""
+"""File-system errors (a read-only working directory or cache, a full disk), the one check
+of a streamed sample every Monitor runs, and cache files a group can share."""
 import builtins
 import errno
+import math
 import os
 import subprocess
 import sys
@@ -11,8 +12,10 @@ import numpy as np
 import pytest
 
 from framework.cache import TrialCache, check_writable
-from framework.errors import CorruptFileError, StorageError
+from framework.errors import CorruptFileError, InvalidInput, StorageError
 from framework.experiment import check_store
+from framework.interfaces import Detector, FeatureSeq, SampleClassifier
+from framework.testing import angle_force_sequences, labelled_sequences, synthetic_sequences
 from framework.trial import Trial
 from conftest import REPO, mlflow_runs
 
@@ -253,3 +256,153 @@ def test_a_malformed_file_is_still_discarded(tmp_path):
     assert cache.get(key) is None and not cache.path(key).exists() and cache.discarded == [str(cache.path(key))]
     cache.put(key, _trial())
     assert cache.get(key) == _trial()
+
+
+# ---------------------------------------------------------------------------------------
+# item 9: the one check of a streamed sample, in every monitor
+# ---------------------------------------------------------------------------------------
+class _Mean(Detector):
+    """The smallest detector: the base Monitor, no columns_ (the first sample fixes the width)."""
+
+    plugin_name = "test_mean"
+
+    def fit(self, features, labels=None):
+        self.mean_ = np.vstack([f.values for f in features]).mean(axis=0)
+        self.threshold_ = 1.0
+        return self
+
+    def _score_rows(self, t, X):
+        return np.abs(X - self.mean_)
+
+
+class _Nearest(SampleClassifier):
+    plugin_name = "test_nearest"
+
+    def fit(self, features, labels=None):
+        X, y, classes = self.training_rows(features, "test_nearest")
+        self.centres_ = np.array([X[y == c].mean(axis=0) for c in range(len(classes))])
+        self.classes_ = classes
+        return self
+
+    def _proba_rows(self, t, X):
+        d = -((X[:, None, :] - self.centres_[None]) ** 2).sum(axis=2)
+        p = np.exp(d - d.max(axis=1, keepdims=True))
+        return p / p.sum(axis=1, keepdims=True)
+
+
+def _monitors():
+    from plugins.detectors.door import DoorProb
+    from plugins.detectors.ocsvm import OCSVMDetector
+    from plugins.detectors.tpem import TPEM
+
+    skill = synthetic_sequences(4, seed=1)
+    door = angle_force_sequences(6, seed=1)
+    return {
+        "tpem": (TPEM().fit(skill).monitor, skill[0]),
+        "window": (OCSVMDetector().fit(skill).monitor, skill[0]),
+        "door": (lambda: DoorProb().fit(door).monitor(door[0].meta), door[0]),
+        "base": (_Mean().fit(door).monitor, door[0]),
+        "classifier": (_Nearest().fit(labelled_sequences(3, seed=1)).monitor, labelled_sequences(1, seed=2)[0]),
+    }
+
+
+@pytest.fixture(scope="module")
+def monitors():
+    return _monitors()
+
+
+NAMES = ["tpem", "window", "door", "base", "classifier"]
+
+
+def _bad_cases(s: FeatureSeq):
+    x = np.array(s.values[1], float)
+    return [
+        (s.t[0], x, "time stamp repeats (previous 0.0)"),
+        (s.t[0] - 1.0, x, "time stamp goes back (previous 0.0)"),
+        (math.nan, x, "time stamp t=nan is not finite"),
+        (math.inf, x, "time stamp t=inf is not finite"),
+        (None, x, "time stamp None is not a number"),
+        ("0.5", x, "time stamp '0.5' is not a number"),
+        (s.t[1], None, "sample None is not a vector of numbers"),
+        (s.t[1], "1.0", "sample '1.0' is not a vector of numbers"),
+        (s.t[1], {"a": 1.0}, "sample {'a': 1.0} is not a vector of numbers"),
+        (s.t[1], [1.0, None] + [0.0] * (len(x) - 2), "is not a vector of numbers"),
+        (s.t[1], 1.0, f"expected {len(x)} values, got 1.0 of shape ()"),
+        (s.t[1], x[:-1], f"expected {len(x)} values"),
+        (s.t[1], np.append(x, 0.0), f"expected {len(x)} values"),
+        (s.t[1], x[None], f"expected {len(x)} values"),
+        (s.t[1], np.where(np.arange(len(x)) == 1, np.nan, x), "NaN or inf (value nan at column 1)"),
+    ]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_every_monitor_refuses_bad_samples_in_one_line(monitors, name):
+    make, s = monitors[name]
+    for t, x, needle in _bad_cases(s):
+        mon = make()
+        step = mon.classify if name == "classifier" else mon.update
+        step(s.t[0], s.values[0])
+        with pytest.raises(InvalidInput) as e:
+            step(t, x)
+        msg = str(e.value)
+        assert needle in msg and "\n" not in msg, (t, x, msg)
+        assert msg.startswith("invalid input"), msg
+        step(s.t[1], s.values[1])  # a refused sample leaves the monitor as it was
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_repeated_time_stamp_is_refused(monitors, name):
+    make, s = monitors[name]
+    mon = make()
+    mon.update(s.t[0], s.values[0])
+    with pytest.raises(InvalidInput, match=r"time stamp repeats \(previous 0.0\); time stamps must increase"):
+        mon.update(s.t[0], s.values[1])
+
+
+@pytest.mark.parametrize("name", ["tpem", "window"])
+@pytest.mark.parametrize("q, norm", [((0.0, 0.0, 0.0, 0.0), "0"), ((0.0, 0.0, 0.0, 0.5), "0.5"),
+                                     ((0.0, 0.0, 0.0, 1.002), "1.002")])
+def test_non_unit_quaternions_are_refused(monitors, name, q, norm):
+    make, s = monitors[name]
+    x = np.array(s.values[1], float)
+    x[3:7] = q
+    mon = make()
+    with pytest.raises(InvalidInput, match=rf"quaternion at columns 3..6 .* has norm {norm}; a unit quaternion"):
+        mon.update(s.t[1], x)
+    ok = np.array(s.values[1], float)
+    ok[3:7] = ok[3:7] * (1 + 5e-4)  # within the tolerance: a log's rounding
+    mon.update(s.t[1], ok)
+
+
+def test_max_gap_refuses_a_jump_only_where_set(monitors):
+    make, s = monitors["tpem"]
+    mon = make()
+    mon.update(0.0, s.values[0])
+    mon.update(100.0, s.values[1])  # no limit by default: a log at any rate passes
+    mon = make()
+    mon.max_gap = 0.5
+    mon.update(0.0, s.values[0])
+    with pytest.raises(InvalidInput, match=r"at t=0.75: 0.75 s after the previous sample at 0.0, more than max_gap=0.5 s"):
+        mon.update(0.75, s.values[1])
+    mon.update(0.5, s.values[1])
+
+
+def test_reset_starts_the_time_stamps_again(monitors):
+    for name in NAMES:
+        make, s = monitors[name]
+        mon = make()
+        step = mon.classify if name == "classifier" else mon.update
+        step(s.t[0], s.values[0])
+        step(s.t[1], s.values[1])
+        mon.reset()
+        step(s.t[0], s.values[0])
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_normal_streams_give_exactly_the_batch_alarms(monitors, name):
+    make, s = monitors[name]
+    mon = make()
+    if name == "classifier":
+        assert [mon.classify(t, x) for t, x in zip(s.t, s.values)] == mon.detector.predict(s).tolist()
+    else:
+        assert [mon.update(t, x) for t, x in zip(s.t, s.values)] == mon.detector.alarm(s).tolist()

@@ -38,7 +38,7 @@ from typing import Sequence
 import numpy as np
 from scipy.optimize import minimize
 
-from framework.errors import ConfigError, InvalidInput
+from framework.errors import ConfigError
 from framework.interfaces import Detector, FeatureSeq, FeatureVec, Monitor, check_finite
 from framework.params import non_negative, optional, positive
 
@@ -206,6 +206,7 @@ class _DoorMonitor(Monitor):
     def __init__(self, detector: _DoorDetector, conditioned: _Conditioned):
         self._conditioned = conditioned
         super().__init__(detector)
+        self.columns = 2  # a door sample is [angle rad, force N]
 
     def reset(self) -> None:
         super().reset()
@@ -214,12 +215,6 @@ class _DoorMonitor(Monitor):
     def score_sample(self, t: float, x: np.ndarray) -> np.ndarray:
         s, self._initial = self._conditioned.scores(x[None, :], self._initial)
         return s[0]
-
-    def update(self, t: float, x_t) -> bool:
-        x = np.asarray(x_t, float)
-        if x.shape != (2,):
-            raise InvalidInput(f"invalid input at t={t}: a door sample is [angle rad, force N], got shape {x.shape}")
-        return super().update(t, x)
 
 
 # ---------------------------------------------------------------------------------------

@@ -311,6 +311,7 @@ class Softbot(SampleClassifier):
                           self.batch_size, self.seed)
             nets[name], hist[name], best[name] = w, h, e
         self.classes_ = tuple(classes)
+        self.columns_ = tuple(features[0].columns)  # the monitor checks a sample's width against it
         self.mean_, self.std_ = mean, std
         self.steps_, self.width_ = steps, width
         self.split_ = val

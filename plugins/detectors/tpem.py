@@ -312,8 +312,8 @@ class TPEMMonitor(Monitor):
         super().__init__(detector)
 
     def reset(self) -> None:
+        super().reset()
         self._runs = [0] * self._nch
-        self.alarms = []
         self._phase = 0 if self._timed else None
         self._start = 0.0
 
@@ -360,12 +360,8 @@ class TPEMMonitor(Monitor):
         return out
 
     def update(self, t: float, x_t) -> bool:
-        x = x_t.tolist() if isinstance(x_t, np.ndarray) else list(x_t)
-        if len(x) != self._ncols:
-            raise InvalidInput(f"invalid input at t={t}: expected {self._ncols} values, got {len(x)}")
-        t = float(t)
-        if not math.isfinite(t) or not all(map(math.isfinite, x)):
-            raise InvalidInput(f"invalid input at t={t}: sample contains NaN or inf")
+        t, x = self.accept(t, x_t)
+        x = x.tolist()
         scores = self.score_sample(t, x)
         k, runs, fire = self._thr, self._runs, False
         for i, s in enumerate(scores):

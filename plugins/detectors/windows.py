@@ -273,9 +273,8 @@ class WindowMonitor(Monitor):
         self._buf = np.zeros((self._w, self._ncols))
         self._count = 0
         self._score = self._idle
+        super().reset()
         self._run = 0
-        self._t = -math.inf
-        self.alarms = []
 
     def _push(self, g: np.ndarray) -> None:
         g = g.copy()
@@ -312,16 +311,8 @@ class WindowMonitor(Monitor):
         return np.array([self._score])
 
     def update(self, t: float, x_t) -> bool:
-        x = np.array(x_t, dtype=float)
-        if x.shape != (self._ncols,):
-            raise InvalidInput(f"invalid input at t={t}: expected {self._ncols} values, got shape {x.shape}")
-        t = float(t)
-        if not math.isfinite(t) or not np.isfinite(x).all():
-            raise InvalidInput(f"invalid input at t={t}: sample contains NaN or inf")
-        if t <= self._t:
-            raise InvalidInput(f"invalid input at t={t}: time stamps must increase (previous {self._t})")
-        self._t = t
-        s = self.score_sample(t, x)[0]
+        t, x = self.accept(t, x_t)
+        s = self.score_sample(t, x.copy())[0]  # the monitor keeps the row: never the caller's buffer
         self._run = self._run + 1 if s > self._thr else 0
         fire = self._run >= self._len
         if fire:
