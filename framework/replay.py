@@ -1,5 +1,5 @@
 """``python -m framework.replay run_id=<id> trial=<path> [speed=realtime|max|<factor>]
-[tracking_uri=<uri>] [start=<s>] [stop=<s>] [dataset.<key>=<value> ...]``
+[tracking_uri=<uri>] [start=<s>] [stop=<s>] [dataset.<key>=<value> ...] [--trust]``
 
 Replays a recorded trial into the detector fitted by an MLflow run, sample by sample,
 as the robot's monitor would see it: each alarm is printed with its time stamp, and at
@@ -12,6 +12,12 @@ arguments; ``file#k`` picks the k-th trial of a multi-trial file (UCI blocks), a
 feature is computed over the whole trial first (features are per-sample maps or
 resamplings of the signals), then the samples stream through the monitor; the alarms
 are exactly those of batch evaluation.
+
+The fitted model is loaded without executing code (framework.models): a model holding
+types other than the installed plugins', numpy's, scipy's, scikit-learn's, hmmlearn's
+and plain Python ones, or saved by another version of its plugin, is refused, and so
+is the pickle an older run stored (``model/detector.pkl``). ``--trust`` loads such a
+run's types and pickles, which can execute any code: only for a store you trust.
 """
 from __future__ import annotations
 
@@ -29,7 +35,7 @@ from framework.errors import ConfigError, FrameworkError
 from framework.trial import Trial
 
 USAGE = ("python -m framework.replay run_id=<id> trial=<path> [speed=realtime|max|<factor>] "
-         "[tracking_uri=<uri>] [start=<s>] [stop=<s>] [dataset.<key>=<value> ...]")
+         "[tracking_uri=<uri>] [start=<s>] [stop=<s>] [dataset.<key>=<value> ...] [--trust]")
 KEYS = ("run_id", "trial", "speed", "tracking_uri", "start", "stop")
 
 
@@ -50,12 +56,16 @@ class ReplayResult:
 
 
 def parse_args(argv: list[str]) -> tuple[dict[str, str], dict[str, Any]]:
-    """``key=value`` arguments -> (replay options, dataset overrides)."""
+    """``key=value`` arguments (and the flag ``--trust``, ``opts['trust']``) -> (replay
+    options, dataset overrides)."""
     import yaml
 
     opts: dict[str, str] = {}
     dataset: dict[str, Any] = {}
     for arg in argv:
+        if arg == "--trust":
+            opts["trust"] = "true"
+            continue
         key, eq, value = arg.partition("=")
         if not eq or not key:
             raise ConfigError(f"argument {arg!r} is not key=value; usage: {USAGE}")
@@ -67,7 +77,7 @@ def parse_args(argv: list[str]) -> tuple[dict[str, str], dict[str, Any]]:
         elif key in KEYS:
             opts[key] = value
         else:
-            raise ConfigError(f"unknown argument {key!r}; allowed: {', '.join(KEYS)}, dataset.<key>")
+            raise ConfigError(f"unknown argument {key!r}; allowed: {', '.join(KEYS)}, dataset.<key>, --trust")
     for needed in ("run_id", "trial"):
         if not opts.get(needed):
             raise ConfigError(f"{needed}=... is required; usage: {USAGE}")
@@ -221,7 +231,7 @@ def main(argv: list[str] | None = None) -> None:
         if not p.exists():
             raise ConfigError(f"trial {opts['trial']} does not exist")
         uri = opts.get("tracking_uri") or os.environ.get("MLFLOW_TRACKING_URI")
-        feature, detector = _load_model(opts["run_id"], uri)
+        feature, detector = _load_model(opts["run_id"], uri, trust=opts.get("trust") == "true")
         cfg = run_config(opts["run_id"], uri)
         trial = crop(load_trial(opts["trial"], cfg.get("dataset"), overrides), start, stop)
         rate = trial.meta.get("rate") or (1.0 / float(np.median(np.diff(trial.t))) if len(trial) > 1 else float("nan"))
@@ -258,12 +268,14 @@ def _seconds(value: str | None, what: str) -> float | None:
     return v
 
 
-def _load_model(run_id: str, uri: str | None):
+def _load_model(run_id: str, uri: str | None, trust: bool = False):
     _quiet_mlflow()
     from framework.tracking import load_model
 
     try:
-        return load_model(run_id, uri)
+        return load_model(run_id, uri, trust=trust)
+    except FrameworkError:  # a refused or damaged model: its own line
+        raise
     except FileNotFoundError as exc:
         raise ConfigError(f"run {run_id!r} has no fitted model artifacts ({exc})") from None
     except Exception as exc:  # mlflow reports unknown runs and stores with its own exception types

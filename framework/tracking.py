@@ -1,5 +1,7 @@
 """MLflow tracking: one run per experiment with the flattened resolved config as
-params, the resolved config file, metrics, figures and the fitted detector.
+params, the resolved config file, metrics, figures and the fitted detector (saved by
+framework.models: skops files and a JSON header under ``model/``, loaded without
+executing code).
 
 The default store is MLflow's embedded one in the working directory (``mlflow.db``
 with artifacts under ``mlruns/``); ``MLFLOW_TRACKING_URI`` or ``tracking.uri`` point
@@ -11,7 +13,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-import pickle
 import re
 import signal
 import tempfile
@@ -20,8 +21,8 @@ from typing import Any, Iterator
 
 log = logging.getLogger(__name__)
 
-DETECTOR_ARTIFACT = "model/detector.pkl"
-FEATURE_ARTIFACT = "model/feature.pkl"
+#: the artifact folder of the fitted model; ``detector`` and ``feature`` are the stems of its files
+MODEL_DIR = "model"
 
 
 def csv_text(header, rows) -> str:
@@ -219,33 +220,47 @@ class Tracker:
         self.log_text(csv_text(header, rows), name)
 
     def log_model(self, detector, feature=None) -> None:
-        """Pickle the fitted detector (and the fitted feature that feeds it) under model/."""
+        """The fitted detector (and the fitted feature that feeds it) under model/:
+        ``detector.skops`` and its header ``detector.json`` (framework.models), the same
+        for ``feature``."""
         if not self.enabled:
             return
+        from framework import models
+
         with tempfile.TemporaryDirectory() as tmp:
-            for obj, name in ((detector, DETECTOR_ARTIFACT), (feature, FEATURE_ARTIFACT)):
-                if obj is None:
-                    continue
-                p = Path(tmp) / Path(name).name
-                with open(p, "wb") as fh:
-                    pickle.dump(obj, fh)
-                self.mlflow.log_artifact(str(p), artifact_path=str(Path(name).parent))
+            for obj, kind in ((detector, "detector"), (feature, "feature")):
+                if obj is not None:
+                    models.save(obj, kind, tmp, kind)
+            self.mlflow.log_artifacts(tmp, artifact_path=MODEL_DIR)
 
 
-def _load_artifact(run_id: str, name: str, uri: str | None):
+def _load_artifact(run_id: str, kind: str, uri: str | None, trust: bool = False):
+    """The fitted ``kind`` logged by run ``run_id`` (framework.models.load: refused,
+    one line, unless it is a skops model of the installed plugin's version holding only
+    allowed types; ``trust`` loads other types and older runs' pickles)."""
+    from framework import models
+
     mlflow = _mlflow()
     if uri:
         mlflow.set_tracking_uri(uri)
-    path = mlflow.artifacts.download_artifacts(run_id=run_id, artifact_path=name)
-    with open(path, "rb") as fh:
-        return pickle.load(fh)
+    client = mlflow.tracking.MlflowClient()
+    names = {Path(f.path).name for f in client.list_artifacts(run_id, MODEL_DIR)}
+    wanted = [kind + s for s in (models.MODEL_SUFFIX, models.HEADER_SUFFIX, models.PICKLE_SUFFIX)]
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in wanted:
+            if name in names:
+                got = mlflow.artifacts.download_artifacts(run_id=run_id, artifact_path=f"{MODEL_DIR}/{name}",
+                                                          dst_path=str(Path(tmp) / name.replace(".", "_")))
+                os.replace(got, Path(tmp) / name)
+        return models.load(tmp, kind, kind, trust=trust, where=f"run {run_id} {MODEL_DIR}")
 
 
-def load_detector(run_id: str, uri: str | None = None):
-    """The fitted detector logged by run ``run_id``."""
-    return _load_artifact(run_id, DETECTOR_ARTIFACT, uri)
+def load_detector(run_id: str, uri: str | None = None, trust: bool = False):
+    """The fitted detector logged by run ``run_id``; ``trust=True`` also loads types
+    outside the allowed ones and the pickles of older runs (which can execute code)."""
+    return _load_artifact(run_id, "detector", uri, trust)
 
 
-def load_model(run_id: str, uri: str | None = None):
-    """(feature, detector) as fitted and logged by run ``run_id``."""
-    return _load_artifact(run_id, FEATURE_ARTIFACT, uri), _load_artifact(run_id, DETECTOR_ARTIFACT, uri)
+def load_model(run_id: str, uri: str | None = None, trust: bool = False):
+    """(feature, detector) as fitted and logged by run ``run_id``; ``trust`` as in load_detector."""
+    return _load_artifact(run_id, "feature", uri, trust), _load_artifact(run_id, "detector", uri, trust)
