@@ -221,6 +221,21 @@ def _same(a, b) -> bool:
         return pickle.dumps(a) == pickle.dumps(b)
 
 
+def _saved_and_loaded(name: str, fitted):
+    """``fitted`` written and read back as framework.models does (skops), without trust:
+    every type it holds must be one a model may hold (the plugin's own module's classes
+    count, so an unregistered plugin or a template passes too)."""
+    from framework import models
+
+    try:
+        restored = models.loads(models.dumps(fitted), models.allowed_types(type(fitted)), where=f"{name}'s model")
+    except Exception as exc:  # noqa: BLE001 - skops cannot store it, or it holds a refused type
+        raise AssertionError(f"{name}: its fitted model must save and load without trust "
+                             f"(framework.models): {type(exc).__name__}: {exc}") from None
+    assert type(restored) is type(fitted), f"{name}: a saved model must load as {type(fitted).__name__}"
+    return restored
+
+
 def check_init_stores_params(plugin) -> None:
     """``__init__`` stores every keyword parameter untouched, ``get_params`` returns each,
     and no fitted attribute (ending in '_') exists before fitting."""
@@ -335,6 +350,15 @@ def _detector_checks(detector: Detector, fit: _Fit) -> Iterator[tuple[str, Check
         s = fit.data[1][0]
         assert np.array_equal(restored.score(s), fitted.score(s)), f"{name}: a pickled and restored detector must score the same"
 
+    def model_round_trip():
+        fitted = fit.fitted()
+        restored = _saved_and_loaded(name, fitted)
+        for s in fit.data[1][:1] + fit.data[2][:1]:
+            assert np.array_equal(restored.score(s), fitted.score(s)), \
+                f"{name}: a saved and loaded model (framework.models) must score the same"
+            assert np.array_equal(restored.alarm(s), fitted.alarm(s)), \
+                f"{name}: a saved and loaded model (framework.models) must give the same alarms"
+
     def scoring_keeps_fitted_state():
         fitted = fit.fitted()
         before = pickle.loads(pickle.dumps({k: v for k, v in vars(fitted).items() if not k.startswith("_")}))
@@ -353,7 +377,7 @@ def _detector_checks(detector: Detector, fit: _Fit) -> Iterator[tuple[str, Check
 
     for fn in (fit_returns_self, fit_sets_fitted_attributes, scores_are_finite_per_sample, fit_is_repeatable,
                anomalies_score_higher, anomalies_alarm_more, monitor_matches_batch, monitor_refuses_nan,
-               pickle_round_trip, scoring_keeps_fitted_state, clone_of_fitted_is_unfitted):
+               pickle_round_trip, model_round_trip, scoring_keeps_fitted_state, clone_of_fitted_is_unfitted):
         yield f"check_{fn.__name__}", fn
 
 
@@ -435,6 +459,14 @@ def _feature(feature: Feature, trials: Sequence[Trial] | None = None) -> Iterato
         for tr in trials:
             assert np.array_equal(f.transform(tr).values, f.transform(tr).values), f"{name}: transform must be repeatable"
 
+    def model_round_trip():
+        f = fitted()
+        restored = _saved_and_loaded(name, f)
+        for tr in trials:
+            a, b = f.transform(tr), restored.transform(tr)
+            assert type(a) is type(b) and list(a.columns) == list(b.columns) and np.array_equal(a.values, b.values), \
+                f"{name}: a saved and loaded model (framework.models) must transform the same"
+
     def missing_signal_is_refused():
         f = fitted()
         for needed in f.requires:
@@ -449,7 +481,7 @@ def _feature(feature: Feature, trials: Sequence[Trial] | None = None) -> Iterato
 
     yield from _common(feature)
     yield "check_params_validate", lambda: clone(feature).validate()
-    for fn in (transform_is_finite_and_named, transform_is_repeatable, missing_signal_is_refused):
+    for fn in (transform_is_finite_and_named, transform_is_repeatable, model_round_trip, missing_signal_is_refused):
         yield f"check_{fn.__name__}", fn
 
 
