@@ -186,7 +186,14 @@ def load(folder: str | Path, stem: str, kind: str, trust: bool = False, where: s
                 raise ModelRefused(f"{where}/{old.name} is a pickle (how older runs stored models; loading a pickle "
                                    f"can execute any code): refused; {TRUST_HINT}")
             with open(old, "rb") as fh:
-                return pickle.load(fh)
+                obj = pickle.load(fh)
+            from framework.interfaces import Detector, Feature
+
+            base = {"detector": Detector, "feature": Feature}[kind]
+            if not isinstance(obj, base):
+                raise ModelRefused(f"{where}/{old.name} holds a {type(obj).__module__}.{type(obj).__qualname__}, "
+                                   f"not a {kind}")
+            return obj
         raise ConfigError(f"{where} has no fitted {kind} ({model.name})")
     if not head_path.exists():
         raise ModelRefused(f"{where}/{model.name} has no header {head_path.name}")

@@ -111,8 +111,15 @@ def test_a_crafted_pickle_is_refused_and_runs_only_with_trust(store, tmp_path, c
     assert code.value.code == 2 and err.startswith("error: ") and err.count("\n") == 1, err
     assert "is a pickle" in err and "--trust" in err, err
     assert not marker.exists(), "the pickle ran without trust"
-    load_detector(run_id, uri, trust=True)
+    with pytest.raises(models.ModelRefused, match="detector.pkl holds a builtins.NoneType, not a detector"):
+        load_detector(run_id, uri, trust=True)
     assert marker.exists(), "trust=True must load (and so run) the pickle"
+    marker.unlink()
+    with pytest.raises(SystemExit) as code:
+        replay.main([f"run_id={run_id}", f"trial={trial}", f"tracking_uri={uri}", "--trust"])
+    err = capsys.readouterr().err.splitlines()[-1]
+    assert code.value.code == 2 and err.startswith("error: ") and "holds a builtins.NoneType, not a feature" in err, err
+    assert marker.exists(), "--trust must load (and so run) the pickle"
 
 
 def test_a_pickle_saved_as_the_skops_file_is_refused_as_not_a_model(store, fitted, tmp_path):
