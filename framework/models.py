@@ -36,7 +36,7 @@ MODEL_SUFFIX, HEADER_SUFFIX, PICKLE_SUFFIX = ".skops", ".json", ".pkl"
 #: model libraries whose classes (in modules already imported) a model may hold
 LIBRARIES = ("hmmlearn",)
 #: standard-library containers a model may hold (hmmlearn's ConvergenceMonitor keeps a deque)
-PLAIN_TYPES = ("collections.deque", "collections.OrderedDict")
+PLAIN_TYPES = ("collections.deque",)
 TRUST_HINT = "pass trust=True (python -m framework.replay ... --trust) only if you trust the store, or refit"
 
 
