@@ -7,10 +7,12 @@ regenerated; one that cannot be opened is never deleted (``TrialCache``).
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
 import os
+import signal
 import tempfile
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -152,35 +154,102 @@ def generate_trials(
     return generate_jobs([(task, robot, backend, s, config) for s in specs], cache, workers, desc)
 
 
-def generate_jobs(jobs: Sequence[tuple], cache: TrialCache, workers: int = 1, desc: str = "trials") -> list[Trial]:
+def generate_jobs(jobs: Sequence[tuple], cache: TrialCache, workers: int = 1, desc: str = "trials",
+                  on_done=None) -> list[Trial]:
     """Trials for ``jobs`` — (task, robot, backend, spec, config) each, tasks and robots
-    may differ — in order, from the cache or simulated in one pool of ``workers``."""
+    may differ — in order, from the cache or simulated in one pool of ``workers``.
+    ``on_done(n)`` is told of every n trials in hand (the cached ones at once). Each
+    simulated trial is cached as it completes; on an interrupt (or any error) the queued
+    ones are cancelled, the workers terminated, and every trial finished by then is cached."""
+    on_done = on_done or (lambda n: None)
     keys = [cache_key(job[4], job[3]) for job in jobs]
     trials: list[Trial | None] = [cache.get(k) for k in keys]
     todo = [i for i, t in enumerate(trials) if t is None]
     cache.hits += len(jobs) - len(todo)
     cache.misses += len(todo)
+    on_done(len(jobs) - len(todo))
     if todo:
         bar = tqdm(total=len(todo), desc=f"simulating {desc}", unit="trial", leave=False)
+        stored: set[int] = set()
+
+        def keep(i: int, trial: Trial) -> None:
+            trials[i] = trial
+            cache.put(keys[i], trial)
+            stored.add(i)
+            bar.update()
+            on_done(1)
+
+        futures: dict = {}
         try:
             if workers > 1 and len(todo) > 1:
-                import multiprocessing as mp
-
-                with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=mp.get_context("spawn")) as ex:
-                    futures = {ex.submit(_simulate, *jobs[i][:4]): i for i in todo}
+                with worker_pool(min(workers, len(todo)), [(_simulate, *jobs[i][:4]) for i in todo]) as futs:
+                    futures = dict(zip(futs, todo))
                     for fut in as_completed(futures):
-                        i = futures[fut]
-                        trials[i] = fut.result()
-                        cache.put(keys[i], trials[i])
-                        bar.update()
+                        keep(futures[fut], fut.result())
             else:
                 for i in todo:
-                    trials[i] = _simulate(*jobs[i][:4])
-                    cache.put(keys[i], trials[i])
-                    bar.update()
+                    keep(i, _simulate(*jobs[i][:4]))
+        except BaseException:
+            # trials a worker finished just before the interrupt (or whose caching it cut short)
+            for fut, i in futures.items():
+                if i not in stored and fut.done() and not fut.cancelled() and fut.exception() is None:
+                    keep(i, fut.result())
+            raise
         finally:
             bar.close()
     return trials  # type: ignore[return-value]
+
+
+def _ignore_sigint() -> None:
+    """Pool worker initializer. A terminal's Ctrl-C goes to its whole foreground process
+    group, the workers included: they ignore it and the parent decides (it terminates them)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextlib.contextmanager
+def worker_pool(workers: int, calls: Sequence[tuple]):
+    """The futures of ``calls`` — (fn, *args) each — in a pool of ``workers`` spawned
+    processes that ignore SIGINT. Leaving it normally waits for the workers; leaving it by
+    an exception (an interrupt, a failed call) cancels the queued calls and terminates the
+    workers at once, so the caller's handler runs without waiting for running calls."""
+    import multiprocessing as mp
+
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_ignore_sigint)
+    try:
+        # the workers start on submit: with SIGINT ignored here they inherit it ignored, so
+        # a Ctrl-C while one still starts up (before its initializer) does not reach it;
+        # one in these few milliseconds of submitting is lost to the parent too
+        previous = signal.getsignal(signal.SIGINT)
+        try:
+            with contextlib.suppress(ValueError):  # not the main thread: nothing to do
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+            futures = [pool.submit(*call) for call in calls]
+        finally:
+            with contextlib.suppress(ValueError, TypeError):
+                signal.signal(signal.SIGINT, previous)
+        yield futures
+    except BaseException:
+        terminate_pool(pool)
+        raise
+    pool.shutdown(wait=True)
+
+
+def terminate_pool(pool: ProcessPoolExecutor, grace: float = 2.0) -> None:
+    """Cancel ``pool``'s queued calls and end its worker processes now: SIGTERM, then
+    SIGKILL for any still alive after ``grace`` seconds. ``ProcessPoolExecutor`` has
+    ``terminate_workers`` from Python 3.14; before that its processes are reached through
+    its ``_processes`` mapping."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.terminate()
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.join(grace)
+            if p.is_alive():
+                p.kill()
+                p.join(grace)
 
 
 def _call_single_threaded(fn, item):
@@ -200,11 +269,10 @@ def parallel_map(fn, items: Sequence, workers: int = 1, desc: str = "work", cost
     out: list = [None] * len(items)
     with tqdm(total=len(items), desc=desc, leave=False) as bar:
         if workers > 1 and len(items) > 1:
-            import multiprocessing as mp
-
             order = range(len(items)) if cost is None else sorted(range(len(items)), key=lambda i: -cost(items[i]))
-            with ProcessPoolExecutor(max_workers=min(workers, len(items)), mp_context=mp.get_context("spawn")) as ex:
-                futures = {ex.submit(_call_single_threaded, fn, items[i]): i for i in order}
+            calls = [(_call_single_threaded, fn, items[i]) for i in order]
+            with worker_pool(min(workers, len(items)), calls) as futs:
+                futures = dict(zip(futs, order))
                 for fut in as_completed(futures):
                     out[futures[fut]] = fut.result()
                     bar.update()

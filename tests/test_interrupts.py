@@ -1,0 +1,145 @@
+"""Runs end promptly and are never left RUNNING: an experiment interrupted by SIGINT
+(Ctrl-C reaches the whole process group, workers included) or SIGTERM mid-queue ends
+within seconds, its workers gone, its finished trials cached and its MLflow run KILLED
+with the reason; a run whose process died (kill -9) is found stale and marked FAILED."""
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import REPO, mlflow_runs
+
+#: the smoke experiment with short peg trials (a few seconds each), two workers
+SMALL = ["experiment=smoke", "task.sweep_time=0.3", "task.press_time=0.2", "workers=2", "figures=false"]
+
+
+def _children(pid: int) -> set[int]:
+    """PIDs of every live descendant of ``pid`` (from /proc)."""
+    parents = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            parents[int(d.name)] = int(stat.rsplit(")", 1)[1].split()[1])
+    out, todo = set(), [pid]
+    while todo:
+        p = todo.pop()
+        kids = {c for c, pp in parents.items() if pp == p}
+        out |= kids
+        todo += kids
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def _start(cwd: Path, args):
+    env = dict(os.environ)
+    env.pop("MLFLOW_TRACKING_URI", None)
+    env["FRAMEWORK_CACHE"] = str(cwd / "cache")
+    # a session (process group) of its own, as a shell gives a foreground job
+    return subprocess.Popen([sys.executable, "-m", "framework", *args], cwd=cwd, env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+
+
+def _cached(cwd: Path) -> set[str]:
+    return {p.name for p in (cwd / "cache").rglob("*.npz")}
+
+
+def _wait_for_first_trial(proc, cwd: Path, timeout=300) -> set[str]:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        assert proc.poll() is None, proc.communicate()
+        got = _cached(cwd)
+        if got:
+            return got
+        time.sleep(0.05)
+    proc.kill()
+    pytest.fail("no trial was cached in time")
+
+
+# -- the worker pool: an interrupt keeps what finished and does not wait for the rest -------
+class _SleepTask:
+    """A task whose trial takes ``seed`` seconds."""
+
+    plugin_name = "sleep"
+
+    def run(self, robot, backend, outcome, seed):
+        import numpy as np
+
+        from framework.trial import Trial
+
+        time.sleep(seed)
+        return Trial(t=np.arange(2.0), signals={"x": np.zeros((2, 1))}, label=outcome, meta={"seed": seed})
+
+
+def _workers_of(pid: int) -> set[int]:
+    """The spawned pool workers among ``pid``'s children (not multiprocessing's resource tracker)."""
+    out = set()
+    for c in _children(pid):
+        try:
+            if b"spawn_main" in Path(f"/proc/{c}/cmdline").read_bytes():
+                out.add(c)
+        except OSError:
+            pass
+    return out
+
+
+def test_an_interrupt_while_caching_keeps_every_finished_trial_and_stops_the_workers(tmp_path):
+    """Ctrl-C lands while the parent caches the first trial; the second trial finished
+    meanwhile (its result waits in the parent). Both are cached, the long trials queued or
+    running are not waited for, and no worker is left."""
+    from framework.cache import TrialCache, TrialSpec, cache_key, generate_jobs
+
+    seen = {}
+
+    class InterruptedWhileCaching(TrialCache):
+        def put(self, key, trial):
+            if not seen:
+                seen["workers"] = _workers_of(os.getpid())
+                time.sleep(2.0)  # the 1 s trial finishes meanwhile
+                raise KeyboardInterrupt
+            super().put(key, trial)
+
+    cache = InterruptedWhileCaching(tmp_path)
+    specs = [TrialSpec("success", s) for s in (0, 1, 60, 60)]
+    jobs = [(_SleepTask(), None, None, s, {"c": 1}) for s in specs]
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        generate_jobs(jobs, cache, workers=2)
+    took = time.monotonic() - t0
+    print(f"generate_jobs ended {took:.2f} s after it started (2 s of it in put)")
+    assert took < 30  # not the 60 s trials
+    assert [cache.path(cache_key({"c": 1}, s)).exists() for s in specs] == [True, True, False, False]
+    assert seen["workers"] and not [p for p in seen["workers"] if _alive(p)]
+
+
+def _fails_or_sleeps(seconds):
+    if seconds < 0:
+        raise ValueError("bad item")
+    time.sleep(seconds)
+    return seconds
+
+
+def test_parallel_map_stops_its_workers_when_a_call_fails():
+    from framework.cache import parallel_map
+
+    t0 = time.monotonic()
+    with pytest.raises(ValueError, match="bad item"):
+        parallel_map(_fails_or_sleeps, [60, 2, -1, 60], workers=2)
+    took = time.monotonic() - t0
+    print(f"parallel_map raised after {took:.2f} s")
+    assert took < 30  # the running 60 s call was terminated, the queued one cancelled
+    assert not [p for p in _workers_of(os.getpid()) if _alive(p)]
