@@ -6,7 +6,11 @@ executing code).
 The default store is MLflow's embedded one in the working directory (``mlflow.db``
 with artifacts under ``mlruns/``); ``MLFLOW_TRACKING_URI`` or ``tracking.uri`` point
 elsewhere. A run that raises ends FAILED, one interrupted (Ctrl-C, SIGTERM) ends
-KILLED: never left RUNNING.
+KILLED, either with its reason as the tag ``error`` and the run's description. Every run
+carries the PID, host and start time of its process (tags ``framework.pid``,
+``framework.host``, ``framework.process_start``); a run left RUNNING by a process that
+died (kill -9, out of memory) is marked FAILED the next time a run starts on that host
+(``close_stale_runs``; ``python -m framework.runs stale`` does it on demand).
 """
 from __future__ import annotations
 
@@ -15,7 +19,9 @@ import logging
 import os
 import re
 import signal
+import socket
 import tempfile
+import warnings
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -84,11 +90,125 @@ def store_lock(uri: str | None) -> Iterator[None]:
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
+class Interrupted(KeyboardInterrupt):
+    """The KeyboardInterrupt a signal other than Ctrl-C raises (``raise_interrupt``:
+    SIGTERM): ``signum`` names it. A plain KeyboardInterrupt is a SIGINT."""
+
+    def __init__(self, signum: int):
+        self.signum = signal.Signals(signum)
+        super().__init__(self.signum.name)
+
+
+def raise_interrupt(signum, frame) -> None:
+    """A signal handler (for SIGTERM): the signal as an ``Interrupted``, so that what is
+    running unwinds as from Ctrl-C and its run ends KILLED."""
+    raise Interrupted(signum)
+
+
+def signal_of(exc: BaseException) -> signal.Signals:
+    """The signal that raised the KeyboardInterrupt ``exc``."""
+    return getattr(exc, "signum", None) or signal.SIGINT
+
+
+def one_line(exc: BaseException) -> str:
+    """``exc`` as one line: its type and message, whitespace folded, at most 1000 characters."""
+    text = " ".join(str(exc).split())
+    return (f"{type(exc).__name__}: {text}" if text else type(exc).__name__)[:1000]
+
+
+# -- the process that owns a run, and runs whose process died ------------------------------
+PID_TAG, HOST_TAG, START_TAG = "framework.pid", "framework.host", "framework.process_start"
+
+
+def _process_start(pid: int) -> str | None:
+    """When process ``pid`` started, ``<boot id>/<clock ticks after boot>`` (Linux /proc),
+    which tells a reused PID from the original; None where the process is gone or a
+    zombie, or there is no /proc."""
+    try:
+        boot = Path("/proc/sys/kernel/random/boot_id").read_text().strip()
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return None if fields[0] in ("Z", "X") else f"{boot}/{fields[19]}"
+
+
+def process_tags() -> dict[str, str]:
+    """The tags that name this process as a run's owner."""
+    return {PID_TAG: str(os.getpid()), HOST_TAG: socket.gethostname(), START_TAG: _process_start(os.getpid()) or ""}
+
+
+def process_alive(pid: int, start: str | None) -> bool:
+    """Whether process ``pid`` of this host still runs and is the one that started at
+    ``start`` (``_process_start``; without it, or without /proc, any process ``pid``)."""
+    if start and Path("/proc/self/stat").exists():
+        return _process_start(pid) == start
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+def stale_reason(run) -> str | None:
+    """Why RUNNING ``run`` is stale: its process, on this host, is gone. None for a run
+    that is not RUNNING, whose process lives, that has no process tags, or that runs on
+    another host (no heartbeat is kept, so such a run is never judged from here)."""
+    tags = run.data.tags
+    pid, host = tags.get(PID_TAG), tags.get(HOST_TAG)
+    if run.info.status != "RUNNING" or not (pid or "").isdigit() or host != socket.gethostname():
+        return None
+    if process_alive(int(pid), tags.get(START_TAG)):
+        return None
+    return f"process {pid} on {host} ended without closing the run"
+
+
+def running_runs(client) -> list:
+    """Every RUNNING run of the store of MlflowClient ``client``, of any experiment."""
+    from mlflow.entities import ViewType
+
+    ids = [e.experiment_id for e in client.search_experiments(view_type=ViewType.ALL)]
+    runs, token = [], None
+    while ids:
+        page = client.search_runs(ids, "attributes.status = 'RUNNING'", run_view_type=ViewType.ALL,
+                                  max_results=1000, page_token=token)
+        runs += list(page)
+        token = page.token
+        if not token:
+            break
+    return runs
+
+
+def end_run(client, run_id: str, status: str, reason: str | None = None) -> None:
+    """End run ``run_id`` with ``status``; a ``reason`` goes to its ``error`` tag and its
+    description (``mlflow.note.content``, what the MLflow UI shows)."""
+    try:
+        if reason:
+            client.set_tag(run_id, "error", reason)
+            client.set_tag(run_id, "mlflow.note.content", reason)
+    finally:
+        client.set_terminated(run_id, status=status)
+
+
+def close_stale_runs(client) -> list[tuple[Any, str]]:
+    """Mark every stale run (``stale_reason``) of ``client``'s store FAILED with its
+    reason; returns (run, reason) of each."""
+    out = []
+    for run in running_runs(client):
+        reason = stale_reason(run)
+        if reason:
+            end_run(client, run.info.run_id, "FAILED", reason)
+            out.append((run, reason))
+    return out
+
+
 @contextlib.contextmanager
 def tracked_run(config: dict, uri: str | None = None, experiment: str = "framework",
                 run_name: str | None = None, tags: dict | None = None, enabled: bool = True,
                 sweep: "Sweep | None" = None) -> Iterator["Tracker"]:
-    """One MLflow run; with ``sweep`` (a Hydra multirun) a child run of the sweep's parent."""
+    """One MLflow run; with ``sweep`` (a Hydra multirun) a child run of the sweep's parent.
+    Opening the store first marks its stale runs FAILED (``close_stale_runs``)."""
     if not enabled:
         yield Tracker(None)
         return
@@ -98,36 +218,44 @@ def tracked_run(config: dict, uri: str | None = None, experiment: str = "framewo
         mlflow.set_tracking_uri(uri)
     with store_lock(mlflow.get_tracking_uri()):
         exp = mlflow.set_experiment(experiment)
-    tags = dict(tags or {})
+    client = mlflow.tracking.MlflowClient()
+    try:
+        stale = close_stale_runs(client)
+    except Exception as exc:  # a store that cannot search: the run goes on without the check
+        log.warning("could not check the store for stale runs: %s", one_line(exc))
+        stale = []
+    for run, reason in stale:
+        warnings.warn(f"run {run.info.run_id} was left RUNNING ({reason}): marked FAILED", stacklevel=3)
+    tags = {**process_tags(), **dict(tags or {})}
     if sweep is not None:
         tags["mlflow.parentRunId"] = sweep.parent_run(mlflow, exp.experiment_id, run_name)
         run_name = f"{run_name} [{sweep.overrides or sweep.job}]"
     run = mlflow.start_run(run_name=run_name, tags=tags)
     previous = signal.getsignal(signal.SIGTERM)
-
-    def on_term(signum, frame):
-        raise KeyboardInterrupt("SIGTERM")
-
     with contextlib.suppress(ValueError):  # not in the main thread
-        signal.signal(signal.SIGTERM, on_term)
+        signal.signal(signal.SIGTERM, raise_interrupt)
     tracker = Tracker(mlflow)
+
+    def end(status: str, reason: str | None) -> None:
+        try:
+            if reason:
+                mlflow.set_tags({"error": reason, "mlflow.note.content": reason})
+        finally:
+            mlflow.end_run(status=status)
+        if sweep is not None:
+            sweep.close_parent(mlflow, status)
+
     try:
         tracker.log_config(config)
         yield tracker
-    except KeyboardInterrupt:
-        mlflow.end_run(status="KILLED")
-        if sweep is not None:
-            sweep.close_parent(mlflow, "KILLED")
+    except KeyboardInterrupt as exc:
+        end("KILLED", f"interrupted by {signal_of(exc).name}")
         raise
-    except BaseException:
-        mlflow.end_run(status="FAILED")
-        if sweep is not None:
-            sweep.close_parent(mlflow, "FAILED")
+    except BaseException as exc:
+        end("FAILED", one_line(exc))
         raise
     else:
-        mlflow.end_run(status="FINISHED")
-        if sweep is not None:
-            sweep.close_parent(mlflow, "FINISHED")
+        end("FINISHED", None)
     finally:
         with contextlib.suppress(ValueError):
             signal.signal(signal.SIGTERM, previous)
@@ -137,7 +265,8 @@ def tracked_run(config: dict, uri: str | None = None, experiment: str = "framewo
 class Sweep:
     """A Hydra multirun: its jobs become child runs of one parent run, whose id is kept in
     the sweep's output folder so every job (in any process) finds it. The parent is never
-    left RUNNING: it is closed after each child, FAILED once any child failed."""
+    left RUNNING: it is closed after each child, FAILED once any child failed or a job
+    failed before its run (``job_failed``, which names the failed jobs)."""
 
     def __init__(self, sweep_dir: str, job: int, overrides: str = ""):
         self.dir = Path(sweep_dir)
@@ -152,7 +281,7 @@ class Sweep:
         else:
             client = mlflow.tracking.MlflowClient()
             run = client.create_run(experiment_id, run_name=f"sweep {name or ''} {self.dir.name}".strip(),
-                                    tags={"sweep_dir": str(self.dir)})
+                                    tags={"sweep_dir": str(self.dir), **process_tags()})
             self.parent_id = run.info.run_id
             self.dir.mkdir(parents=True, exist_ok=True)
             tmp = marker.with_suffix(".tmp")
@@ -166,6 +295,27 @@ class Sweep:
         if current == "FAILED" and status == "FINISHED":
             status = "FAILED"
         client.set_terminated(self.parent_id, status=status)
+
+    def job_failed(self, reason: str, uri: str | None = None, experiment: str = "framework",
+                   name: str | None = None, label: str | None = None) -> None:
+        """Name this job, failed for ``reason`` (before or within its child run), in the
+        parent run: tags ``failed_jobs`` (job numbers) and ``error`` and the description
+        list each failed job with its ``label`` (default: its overrides) and reason; the
+        parent ends FAILED."""
+        mlflow = _mlflow()
+        uri = uri or os.environ.get("MLFLOW_TRACKING_URI")
+        if uri:
+            mlflow.set_tracking_uri(uri)
+        with store_lock(mlflow.get_tracking_uri()):
+            exp = mlflow.set_experiment(experiment)
+        parent = self.parent_run(mlflow, exp.experiment_id, name)
+        client = mlflow.tracking.MlflowClient()
+        tags = client.get_run(parent).data.tags
+        jobs = [j for j in tags.get("failed_jobs", "").split(",") if j] + [str(self.job)]
+        line = f"job {self.job} ({label or self.overrides or 'no overrides'}): {reason}"
+        text = "; ".join(x for x in (tags.get("error"), line) if x)[:8000]
+        client.set_tag(parent, "failed_jobs", ",".join(jobs))
+        end_run(client, parent, "FAILED", text)
 
 
 def hydra_sweep() -> Sweep | None:

@@ -143,3 +143,106 @@ def test_parallel_map_stops_its_workers_when_a_call_fails():
     print(f"parallel_map raised after {took:.2f} s")
     assert took < 30  # the running 60 s call was terminated, the queued one cancelled
     assert not [p for p in _workers_of(os.getpid()) if _alive(p)]
+
+
+# -- failed, killed and stale runs say why ------------------------------------------------
+def _client(uri):
+    import mlflow
+
+    return mlflow.tracking.MlflowClient(tracking_uri=uri)
+
+
+@pytest.fixture
+def store(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # a SQLite store's artifacts go to ./mlruns
+    return f"sqlite:///{tmp_path}/mlflow.db"
+
+
+def test_a_failed_run_carries_its_error_and_a_killed_run_its_signal(store):
+    from framework.tracking import Interrupted, tracked_run
+
+    with pytest.raises(RuntimeError):
+        with tracked_run({}, uri=store, experiment="t") as failed:
+            raise RuntimeError("boom:\n  the disk is full")
+    with pytest.raises(KeyboardInterrupt):
+        with tracked_run({}, uri=store, experiment="t") as killed:
+            raise Interrupted(signal.SIGTERM)
+    run = _client(store).get_run(failed.run_id)
+    assert run.info.status == "FAILED"
+    assert run.data.tags["error"] == run.data.tags["mlflow.note.content"] == "RuntimeError: boom: the disk is full"
+    run = _client(store).get_run(killed.run_id)
+    assert run.info.status == "KILLED"
+    assert run.data.tags["error"] == run.data.tags["mlflow.note.content"] == "interrupted by SIGTERM"
+
+
+def _doomed_run(uri: str, cwd: Path):
+    """A process that opens a run and waits, killed with SIGKILL: (its pid, the run id)."""
+    code = ("import time\nfrom framework.tracking import tracked_run\n"
+            f"with tracked_run({{}}, uri={uri!r}, experiment='t', run_name='doomed') as tr:\n"
+            "    print(tr.run_id, flush=True)\n    time.sleep(600)\n")
+    p = subprocess.Popen([sys.executable, "-c", code], cwd=cwd, stdout=subprocess.PIPE, text=True)
+    run_id = p.stdout.readline().strip()
+    assert run_id and _client(uri).get_run(run_id).info.status == "RUNNING"
+    p.kill()
+    p.wait()
+    p.stdout.close()
+    return p.pid, run_id
+
+
+def test_a_run_whose_process_was_killed_is_marked_failed_by_the_command_and_the_next_run(store, tmp_path):
+    import socket
+
+    from framework.tracking import tracked_run
+
+    host = socket.gethostname()
+    pid, run_id = _doomed_run(store, tmp_path)
+    command = [sys.executable, "-m", "framework.runs", "stale", "--uri", store]
+    r = subprocess.run([*command, "--dry-run"], capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert f"{run_id} (doomed): stale, process {pid} on {host} ended without closing the run: would be marked" in r.stdout
+    assert _client(store).get_run(run_id).info.status == "RUNNING"
+    r = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 0 and "marked FAILED" in r.stdout, r.stdout + r.stderr
+    run = _client(store).get_run(run_id)
+    reason = f"process {pid} on {host} ended without closing the run"
+    assert run.info.status == "FAILED" and run.data.tags["error"] == run.data.tags["mlflow.note.content"] == reason
+    assert run.data.tags["framework.pid"] == str(pid) and run.data.tags["framework.host"] == host
+    assert run.data.tags["framework.process_start"]
+
+    pid, run_id = _doomed_run(store, tmp_path)  # the next run on this host finds it
+    with pytest.warns(UserWarning, match=f"run {run_id} was left RUNNING"):
+        with tracked_run({}, uri=store, experiment="other"):
+            pass
+    assert _client(store).get_run(run_id).info.status == "FAILED"
+
+
+def test_live_runs_other_hosts_and_untagged_runs_are_left_alone_a_reused_pid_is_not(store, tmp_path):
+    from framework.tracking import close_stale_runs, process_tags
+
+    client = _client(store)
+    exp = client.create_experiment("t")
+    mine = process_tags()
+    runs = {
+        "live": mine,  # this very process
+        "elsewhere": {**mine, "framework.host": "another-host"},
+        "untagged": {},
+        "reused": {**mine, "framework.process_start": "another-boot/1"},  # our PID, another process
+    }
+    ids = {name: client.create_run(exp, run_name=name, tags=tags).info.run_id for name, tags in runs.items()}
+    marked = close_stale_runs(client)
+    assert [run.info.run_id for run, _ in marked] == [ids["reused"]]
+    status = {name: client.get_run(i).info.status for name, i in ids.items()}
+    assert status == {"live": "RUNNING", "elsewhere": "RUNNING", "untagged": "RUNNING", "reused": "FAILED"}
+    r = subprocess.run([sys.executable, "-m", "framework.runs", "stale", "--uri", store],
+                       capture_output=True, text=True, cwd=tmp_path)
+    assert "(elsewhere): RUNNING on host another-host: not checked" in r.stdout, r.stdout
+    assert "(untagged): RUNNING, no process tags" in r.stdout
+    # the command runs in a process of its own: this test's process is alive to it as well
+    assert f"(live): RUNNING, process {os.getpid()} alive" in r.stdout
+
+
+def test_the_command_on_a_store_that_does_not_exist_says_so_and_creates_none(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "framework.runs", "stale"], capture_output=True, text=True,
+                       cwd=tmp_path, env={k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"})
+    assert r.returncode == 2 and r.stderr.startswith("error: no tracking store at sqlite:///"), r.stderr
+    assert len(r.stderr.splitlines()) == 1 and not (tmp_path / "mlflow.db").exists()
