@@ -3,8 +3,11 @@ Hydra from the installed plugins and run it. User mistakes give one line on stde
 exit status 2."""
 from __future__ import annotations
 
+import contextlib
 import re
+import signal
 import sys
+import traceback
 import warnings
 from pathlib import Path
 
@@ -141,15 +144,73 @@ def check_output_dir(argv: list[str]) -> None:
         _fail(str(exc))
 
 
-def _task(cfg) -> None:
-    from framework.experiment import run_experiment
+#: (job number, whether a user mistake) of each failed job of a multirun sweep
+_FAILED_JOBS: list[tuple[int, bool]] = []
 
+
+def _task(cfg) -> None:
+    """One run; in a multirun sweep a job that fails is reported in one line (with its
+    traceback where it is not a user mistake), named in the sweep's parent run, and the
+    sweep goes on with the next job. An interrupt stops the sweep."""
+    from framework.experiment import run_experiment
+    from framework.tracking import hydra_sweep, one_line
+
+    sweep = hydra_sweep()
     try:
         run_experiment(cfg)
     except FrameworkError as exc:
-        _fail(str(exc))
+        if sweep is None:
+            _fail(str(exc))
+        _job_failed(cfg, sweep, str(exc), mistake=True)
     except OSError as exc:  # the file system mid-run (full, read-only): the path and the problem
-        _fail(f"{exc.filename or 'file system'}: {(exc.strerror or str(exc)).lower()}")
+        message = f"{exc.filename or 'file system'}: {(exc.strerror or str(exc)).lower()}"
+        if sweep is None:
+            _fail(message)
+        _job_failed(cfg, sweep, message, mistake=True)
+    except Exception as exc:
+        if sweep is None:
+            raise
+        traceback.print_exc()
+        _job_failed(cfg, sweep, one_line(exc), mistake=False)
+
+
+def _job_failed(cfg, sweep, reason: str, mistake: bool) -> None:
+    label = _swept_values(sweep.overrides)
+    print(f"error: sweep job {sweep.job} ({label}) failed: {reason}", file=sys.stderr)
+    _FAILED_JOBS.append((sweep.job, mistake))
+    tracking = cfg.get("tracking") or {}
+    if tracking.get("enabled", True):
+        try:
+            sweep.job_failed(reason, uri=tracking.get("uri"), experiment=tracking.get("experiment", "framework"),
+                             label=label)
+        except Exception as exc:  # the store: the sweep goes on, its exit status says it failed
+            warnings.warn(f"could not record the failed job in the sweep's parent run: {exc}", stacklevel=1)
+
+
+def _swept_values(default: str) -> str:
+    """This sweep job's values of the swept overrides (``detector.k=-1`` of
+    ``detector.k=3,-1,5``); ``default`` where Hydra cannot tell."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+        from hydra.core.override_parser.overrides_parser import OverridesParser
+
+        parsed = OverridesParser.create().parse_overrides([a for a in sys.argv[1:] if not a.startswith("-")])
+        swept = {o.key_or_group for o in parsed if o.is_sweep_override()}
+        mine = [o for o in HydraConfig.get().overrides.task if o.split("=", 1)[0].lstrip("+~") in swept]
+    except Exception:  # not under Hydra, or an override it cannot parse again
+        mine = []
+    return ",".join(mine) or default or "no overrides"
+
+
+def _interrupted(exc: KeyboardInterrupt) -> None:
+    """One line for an interrupt (the run's own where there was one), exit 128 + signal."""
+    from framework.tracking import signal_of
+
+    signum = signal_of(exc)
+    experiment = sys.modules.get("framework.experiment")  # not imported: no run yet
+    ran = experiment is not None and isinstance(exc, experiment.RunInterrupted)
+    print(str(exc) if ran else f"interrupted by {signum.name}", file=sys.stderr)
+    sys.exit(128 + int(signum))
 
 
 def _warning_line(message, category, filename, lineno, line=None) -> str:
@@ -157,6 +218,21 @@ def _warning_line(message, category, filename, lineno, line=None) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
+    """The command line: SIGTERM unwinds like Ctrl-C, and either ends in one line with
+    exit status 130 (SIGINT) or 143 (SIGTERM); a sweep with failed jobs exits non-zero."""
+    from framework.tracking import raise_interrupt
+
+    with contextlib.suppress(ValueError):  # not the main thread
+        signal.signal(signal.SIGTERM, raise_interrupt)
+    try:
+        _main(argv)
+    except KeyboardInterrupt as exc:
+        _interrupted(exc)
+    if _FAILED_JOBS:
+        sys.exit(2 if all(mistake for _, mistake in _FAILED_JOBS) else 1)
+
+
+def _main(argv: list[str] | None) -> None:
     argv = list(sys.argv[1:] if argv is None else argv)
     warnings.formatwarning = _warning_line
     try:

@@ -10,6 +10,7 @@ plugin parameter named ``seed`` follows it (``${seed}``) unless set on its own.
 from __future__ import annotations
 
 import os
+import signal
 import time
 import warnings
 from pathlib import Path
@@ -121,6 +122,8 @@ class Context:
         self.cache = TrialCache(cfg.cache.dir, enabled=cfg.cache.enabled)
         self.tracker = None
         self.used: set[str] = set()
+        self.trials_requested = 0  # trials asked of simulate_many so far
+        self.trials_done = 0  # of those, the ones in hand (cached or simulated)
 
     # -- plugins ---------------------------------------------------------------------------
     def selected(self, kind: str) -> str | None:
@@ -183,7 +186,12 @@ class Context:
             if key not in configs:
                 configs[key] = sim_config(task, robot, backend)
             full.append((task, robot, backend, spec, configs[key]))
-        return generate_jobs(full, self.cache, self.workers, desc)
+        self.trials_requested += len(full)
+
+        def done(n: int) -> None:
+            self.trials_done += n
+
+        return generate_jobs(full, self.cache, self.workers, desc, on_done=done)
 
     def simulate_achieved(self, jobs, desc: str = "trials", rounds: int = 3):
         """As ``simulate_many``, but a trial labelled ``unachieved`` (its requested outcome
@@ -280,10 +288,25 @@ def check_store(tracking) -> None:
                    "tracking.uri=sqlite:///<a writable folder>/mlflow.db, or tracking=none")
 
 
+class RunInterrupted(KeyboardInterrupt):
+    """An experiment stopped by a signal (Ctrl-C, SIGTERM); its run has ended KILLED.
+    ``str()`` is the one line the command line prints."""
+
+    def __init__(self, signum: int, run_id: str | None, done: int, requested: int):
+        super().__init__(signum, run_id, done, requested)
+        self.signum, self.run_id, self.done, self.requested = signal.Signals(signum), run_id, done, requested
+
+    def __str__(self) -> str:
+        counts = f"after {self.done} of {self.requested} trials so far"
+        run = f"run {self.run_id} ended KILLED {counts}" if self.run_id else f"stopped {counts} (no MLflow run)"
+        return f"interrupted by {self.signum.name}: {run}; simulated trials are cached"
+
+
 def run_experiment(cfg: DictConfig) -> dict[str, Any]:
     """Build the protocol, check it, run it in one MLflow run and print its summary.
-    Returns ``metrics``, ``run_id``, ``protocol`` and the protocol's own ``outputs()``."""
-    from framework.tracking import hydra_sweep, tracked_run
+    Returns ``metrics``, ``run_id``, ``protocol`` and the protocol's own ``outputs()``.
+    A signal while it runs raises ``RunInterrupted`` once the run has ended KILLED."""
+    from framework.tracking import hydra_sweep, signal_of, tracked_run
 
     t_start = time.perf_counter()
     ctx = Context(cfg)
@@ -294,14 +317,18 @@ def run_experiment(cfg: DictConfig) -> dict[str, Any]:
     _warn_ignored(cfg, ctx.used, protocol.plugin_name)
     tracking = cfg.tracking
     experiment = tracking.get("experiment", "framework")
-    with tracked_run(logged_config(cfg, ctx.used), uri=tracking.get("uri"), experiment=experiment,
-                     run_name=protocol.run_name(), tags={"protocol": protocol.plugin_name, **protocol.tags()},
-                     enabled=tracking.get("enabled", True), sweep=hydra_sweep()) as tracker:
-        ctx.tracker = tracker
-        metrics = dict(protocol.run(ctx) or {})
-        metrics["time_total_s"] = time.perf_counter() - t_start
-        tracker.log_metrics(metrics)
-        run_id = tracker.run_id
+    try:
+        with tracked_run(logged_config(cfg, ctx.used), uri=tracking.get("uri"), experiment=experiment,
+                         run_name=protocol.run_name(), tags={"protocol": protocol.plugin_name, **protocol.tags()},
+                         enabled=tracking.get("enabled", True), sweep=hydra_sweep()) as tracker:
+            ctx.tracker = tracker
+            metrics = dict(protocol.run(ctx) or {})
+            metrics["time_total_s"] = time.perf_counter() - t_start
+            tracker.log_metrics(metrics)
+            run_id = tracker.run_id
+    except KeyboardInterrupt as exc:
+        run = ctx.tracker.run_id if ctx.tracker is not None else None
+        raise RunInterrupted(signal_of(exc), run, ctx.trials_done, ctx.trials_requested) from exc
     print(protocol.summary(metrics))
     if run_id:
         import mlflow

@@ -70,6 +70,42 @@ def _wait_for_first_trial(proc, cwd: Path, timeout=300) -> set[str]:
     pytest.fail("no trial was cached in time")
 
 
+@pytest.mark.parametrize("signum, to_group, code", [
+    (signal.SIGINT, True, 130),    # Ctrl-C in a terminal: the whole foreground group
+    (signal.SIGTERM, False, 143),  # kill <pid>, a scheduler's stop
+])
+def test_a_signal_mid_queue_ends_the_run_killed_at_once(tmp_path, signum, to_group, code):
+    proc = _start(tmp_path, SMALL)
+    before = _wait_for_first_trial(proc, tmp_path)
+    workers = _children(proc.pid)
+    assert workers, "no worker processes"
+    t0 = time.monotonic()
+    if to_group:
+        os.killpg(proc.pid, signum)
+    else:
+        proc.send_signal(signum)
+    out, err = proc.communicate(timeout=60)
+    took = time.monotonic() - t0
+    print(f"{signal.Signals(signum).name}: exit {proc.returncode} after {took:.2f} s; stderr: {err!r}")
+    assert took < 10
+    assert proc.returncode == code, err
+    name = signal.Signals(signum).name
+    # stderr: the progress bars (tqdm) and one line
+    lines = [line for line in err.splitlines() if line.strip() and "%|" not in line]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    # the first of the 3 training trials is cached (the second may have finished at the same moment)
+    assert re.match(rf"interrupted by {name}: run \w+ ended KILLED after [12] of 3 trials so far; "
+                    "simulated trials are cached$", lines[0]), lines[0]
+    time.sleep(0.5)
+    left = [p for p in workers if _alive(p)]
+    assert not left, f"processes left alive: {left}"
+    assert before <= _cached(tmp_path)  # the trials finished before the signal stay cached
+    _, runs = mlflow_runs(tmp_path)
+    assert len(runs) == 1 and runs[0].info.status == "KILLED"
+    assert runs[0].info.run_id in lines[0]
+    assert name in runs[0].data.tags["error"] and name in runs[0].data.tags["mlflow.note.content"]
+
+
 # -- the worker pool: an interrupt keeps what finished and does not wait for the rest -------
 class _SleepTask:
     """A task whose trial takes ``seed`` seconds."""
@@ -246,3 +282,22 @@ def test_the_command_on_a_store_that_does_not_exist_says_so_and_creates_none(tmp
                        cwd=tmp_path, env={k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"})
     assert r.returncode == 2 and r.stderr.startswith("error: no tracking store at sqlite:///"), r.stderr
     assert len(r.stderr.splitlines()) == 1 and not (tmp_path / "mlflow.db").exists()
+
+
+# -- a sweep with a bad job -------------------------------------------------------------
+def test_a_sweep_reports_its_bad_job_runs_the_others_and_ends_failed(tmp_path):
+    from conftest import run_cli
+
+    r = run_cli(["-m", *SMALL, "protocol.train.success=2", "protocol.test.success=1", "protocol.test.failure=1",
+                 "detector.k=3,-1,5"], tmp_path)
+    errors = [line for line in r.stderr.splitlines() if line.startswith("error:")]
+    assert r.returncode == 2, r.stderr[-3000:]
+    assert len(errors) == 1 and "Traceback" not in r.stderr, r.stderr[-3000:]
+    assert "sweep job 1 (detector.k=-1) failed" in errors[0] and "k=-1" in errors[0], errors[0]
+    client, runs = mlflow_runs(tmp_path)
+    children = [x for x in runs if "mlflow.parentRunId" in x.data.tags]
+    assert sorted(c.data.params["detector.k"] for c in children) == ["3", "5"]
+    assert all(c.info.status == "FINISHED" for c in children)
+    parent = client.get_run(children[0].data.tags["mlflow.parentRunId"])
+    assert parent.info.status == "FAILED" and parent.data.tags["failed_jobs"] == "1"
+    assert "job 1 (detector.k=-1)" in parent.data.tags["error"] and "k=-1" in parent.data.tags["mlflow.note.content"]
