@@ -236,9 +236,9 @@ def worker_pool(workers: int, calls: Sequence[tuple]):
 
 def terminate_pool(pool: ProcessPoolExecutor, grace: float = 2.0) -> None:
     """Cancel ``pool``'s queued calls and end its worker processes now: SIGTERM, then
-    SIGKILL for any still alive after ``grace`` seconds. ``ProcessPoolExecutor`` has
-    ``terminate_workers`` from Python 3.14; before that its processes are reached through
-    its ``_processes`` mapping."""
+    SIGKILL for any still alive after ``grace`` seconds. Python 3.14's
+    ``ProcessPoolExecutor.terminate_workers`` does this; before it there is no public way,
+    so the processes are reached through the executor's ``_processes`` mapping."""
     procs = list((getattr(pool, "_processes", None) or {}).values())
     pool.shutdown(wait=False, cancel_futures=True)
     for p in procs:
