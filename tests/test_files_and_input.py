@@ -93,6 +93,8 @@ def test_the_mlflow_store_folder_is_probed(tmp_path, monkeypatch, uri, folder):
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    # an earlier test's run may have set the process's tracking URI: the default is asked here
+    monkeypatch.setattr("mlflow.tracking._tracking_service.utils._tracking_uri", None)
     monkeypatch.setattr(tempfile, "mkstemp", refuse)
     with pytest.raises(StorageError, match="cannot write the MLflow store's folder .*read-only file system.*tracking=none"):
         check_store({"uri": uri and uri.format(d=tmp_path), "enabled": True})
