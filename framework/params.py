@@ -7,6 +7,7 @@ from __future__ import annotations
 import copy
 import inspect
 import math
+import re
 from typing import Any, Callable, ClassVar
 
 from framework.errors import ConfigError
@@ -132,3 +133,36 @@ def clone(plugin: "Plugin", **params) -> "Plugin":
 
 
 _MISSING = object()
+
+
+_DURATION = re.compile(r"^\s*((?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?)\s*(s|ms)\s*$")
+
+
+def duration_s(value) -> float | None:
+    """Seconds of a duration written with its unit (``"0.1s"``, ``"100ms"``); None for
+    anything else (a sample count, a number without a unit)."""
+    m = _DURATION.match(value) if isinstance(value, str) else None
+    if m is None:
+        return None
+    return float(m[1]) * (1e-3 if m[2] == "ms" else 1.0)
+
+
+def samples_or_duration(n: int) -> Rule:
+    """A count of samples (an integer >= n) or a duration with its unit (``"0.1s"``,
+    ``"100ms"``, > 0), converted to samples with ``to_samples`` once the period is known."""
+    def rule(v):
+        if isinstance(v, int) and not isinstance(v, bool) and v >= n:
+            return None
+        d = duration_s(v)
+        return None if d is not None and d > 0 else f"an integer >= {n} (samples) or a duration such as '0.1s' or '100ms'"
+    return rule
+
+
+def to_samples(value, period: float) -> int:
+    """Samples of a ``samples_or_duration`` value at ``period`` (s): a count as it is; a
+    duration d as the samples that cover it, ceil(d / period) (at least 1; a ratio within
+    1e-6 of an integer counts as that integer, so 0.1s at 0.05 s is 2)."""
+    d = duration_s(value)
+    if d is None:
+        return int(value)
+    return max(1, math.ceil(d / period - 1e-6))

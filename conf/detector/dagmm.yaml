@@ -2,7 +2,7 @@
 # trials; score = sample energy of [latent, reconstruction features] under the mixture.
 _target_: plugins.detectors.dagmm.DAGMMDetector
 period: 0.05               # s; grid of the windows (sample and hold from t = 0)
-window: 10                 # grid samples per window
+window: 10                 # grid samples per window, or a duration: 0.5s (ceil(d / period) samples)
 hidden: 32                 # tanh units of the autoencoder's hidden layer (each side)
 latent: 2                  # dimension of the compressed z_c
 components: 4              # K Gaussian components (the paper: 4 on KDDCUP99)
@@ -16,5 +16,5 @@ batch_size: 64             # windows per Adam step
 learning_rate: 0.001       # Adam step size
 quantile: 1.0              # threshold = this quantile of the training windows' energies ...
 margin: 2.0                # ... plus this many standard deviations of them
-persistence: 1             # samples the score must exceed the threshold in a row
+persistence: 1             # samples the score must exceed the threshold in a row, or a duration: 0.1s
 seed: ${seed}              # the experiment's seed unless set; seed of initialisation, batches and dropout

@@ -4,7 +4,7 @@
 # set-aside nominal trials.
 _target_: plugins.detectors.lstm_ed.LSTMEDDetector
 period: 0.05               # s; grid of the windows (sample and hold from t = 0)
-window: 10                 # grid samples per window
+window: 10                 # grid samples per window, or a duration: 0.5s (ceil(d / period) samples)
 hidden: 16                 # LSTM units (encoder and decoder)
 epochs: 30                 # passes over the training windows
 batch_size: 64             # windows per Adam step
@@ -13,5 +13,5 @@ error_holdout: 0.25        # share of the successful training trials set aside t
 ridge: 0.001               # added to the error covariance's diagonal (standardised units^2)
 quantile: 1.0              # threshold = this quantile of the training windows' scores ...
 margin: 2.0                # ... plus this many standard deviations of them
-persistence: 1             # samples the score must exceed the threshold in a row
+persistence: 1             # samples the score must exceed the threshold in a row, or a duration: 0.1s
 seed: ${seed}              # the experiment's seed unless set; seed of initialisation, batches and the set-aside draw

@@ -3,8 +3,8 @@
 # function is positive (towards the failed class) on `persistence` samples in a row.
 _target_: plugins.detectors.svm.SVMDetector
 period: 0.05               # s; grid of the windows (sample and hold from t = 0)
-window: 10                 # grid samples per window
+window: 10                 # grid samples per window, or a duration: 0.5s (ceil(d / period) samples)
 C: 1.0                     # SVM regularisation (larger: fewer margin violations)
 gamma: scale               # RBF width in 1/(standardised unit)^2, or 'scale' / 'auto' (sklearn)
 class_weight: balanced     # 'balanced' reweights the rarer class; null for equal weights
-persistence: 1             # samples the decision function must be positive in a row
+persistence: 1             # samples the decision function must be positive in a row, or a duration: 0.1s

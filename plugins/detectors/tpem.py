@@ -29,10 +29,23 @@ event (the screw's search ends when the thread start drops in, after a random an
 otherwise mixes, at one time since the start, trials that search with trials that
 tighten. Online the program tells the monitor when it enters a phase
 (``Monitor.enter_phase(name, t)``); batch scoring reads ``meta['phases']``.
+
+Short phases: a phase that has no sample at the feature's period in some training trial
+(a recorded 5 ms phase at 50 ms), or lasts less than ``min_phase_duration`` s there, is
+short. ``short_phases=merge`` (default) merges it, in every trial and online, into the
+phase after it (whose clock then starts at the short phase's start), the last phase into
+the one before it, and says so in one warning; ``short_phases=error`` refuses, naming
+the trial and the phase.
+
+Persistence ``l``: a count of samples, or a duration (``"0.1s"``, ``"100ms"``) that the
+fit turns into the samples covering it at the training sequences' period
+(``framework.params.to_samples``). An ``l`` longer than every training trial can never
+alarm on trials like them: the fit says so in one warning, with the figures.
 """
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Sequence
 
 import numpy as np
@@ -41,29 +54,37 @@ from tqdm.auto import tqdm
 
 from framework.errors import ConfigError, InvalidInput
 from framework.interfaces import Detector, FeatureSeq, Monitor, check_finite
-from framework.params import integer_at_least, one_of, positive, in_range
+from framework.params import duration_s, in_range, one_of, optional, positive, samples_or_duration, to_samples
+
+#: relative tolerance of comparisons of periods and durations (time stamps carry round-off)
+RTOL = 1e-6
 
 
 class TPEM(Detector):
     """Skill-frame predictive encoding model (segment-wise mean and σ "hose").
 
     Parameters: ``k`` z-score threshold; ``l`` samples the threshold must be exceeded
-    in a row; ``segment_duration`` Δt_s in seconds; ``min_sigma_ratio`` floor of σ
-    relative to the channel's overall training standard deviation; ``align`` ``time``
-    (segments of the time since the skill's start) or ``phases`` (of the time since the
-    start of each skill phase, from ``meta['phases']``).
+    in a row, or a duration (``"0.1s"``); ``segment_duration`` Δt_s in seconds;
+    ``min_sigma_ratio`` floor of σ relative to the channel's overall training standard
+    deviation; ``align`` ``time`` (segments of the time since the skill's start) or
+    ``phases`` (of the time since the start of each skill phase, from ``meta['phases']``);
+    ``short_phases`` ``merge`` or ``error`` and ``min_phase_duration`` (s or None) for
+    phases too short to segment (module docstring).
     """
 
     param_rules = {
         "k": positive,
-        "l": integer_at_least(1),
+        "l": samples_or_duration(1),
         "segment_duration": positive,
         "min_sigma_ratio": in_range(0.0, 1.0),
         "align": one_of("time", "phases"),
+        "short_phases": one_of("merge", "error"),
+        "min_phase_duration": optional(positive),
     }
 
-    def __init__(self, k: float = 4.0, l: int = 20, segment_duration: float = 0.05, min_sigma_ratio: float = 0.02,
-                 align: str = "time"):
+    def __init__(self, k: float = 4.0, l: int | str = 20, segment_duration: float = 0.05,
+                 min_sigma_ratio: float = 0.02, align: str = "time", short_phases: str = "merge",
+                 min_phase_duration: float | None = None):
         self._store_params(locals())
 
     @property
@@ -72,7 +93,12 @@ class TPEM(Detector):
 
     @property
     def persistence(self) -> int:
-        return int(self.l)
+        """``l`` in samples (a duration at the fitted period)."""
+        if duration_s(self.l) is None:
+            return int(self.l)
+        if not hasattr(self, "period_"):
+            raise ConfigError(f"tpem: l={self.l!r} is a duration: its samples are known once fitted")
+        return to_samples(self.l, self.period_)
 
     # ------------------------------------------------------------------------------------
     def fit(self, features: Sequence[FeatureSeq], labels=None) -> "TPEM":
@@ -98,27 +124,32 @@ class TPEM(Detector):
                 f"tpem: training sequences have different sample periods ({min(periods)}..{max(periods)} s); "
                 "resample them with the feature's period"
             )
-        if self.segment_duration < dt:
+        if self.segment_duration < dt * (1 - RTOL):
             raise ConfigError(
                 f"tpem: segment_duration={self.segment_duration} s is shorter than the sample period {dt} s"
             )
+        _warn_persistence(to_samples(self.l, dt), self.l, dt, features)
+        merged: tuple = ()
         if self.align == "phases":
             names = _phase_names(features[0])
             for f in features[1:]:
                 if _phase_names(f) != names:
                     raise ConfigError(f"tpem: align=phases needs the same phases in every training trial, got "
                                       f"{list(names)} and {list(_phase_names(f))}")
+            merged = self._merge_short(features, names, dt)
+            names = tuple(n for n in names if n not in {m[0] for m in merged})
         else:
             names = ("",)
         # per phase, every trial's samples of the phase (from the sample at or after its start)
         pieces = [[] for _ in names]
-        for f in tqdm(features, desc="fitting tpem", unit="trial", leave=False):
-            idx, _ = self._phase_of(np.asarray(f.t, float), f, names)
+        for i, f in enumerate(tqdm(features, desc="fitting tpem", unit="trial", leave=False)):
+            idx, _ = self._phase_of(np.asarray(f.t, float), f, names, merged)
             v = np.asarray(f.values, float)
             for p in range(len(names)):
                 piece = v[idx == p]
-                if len(piece) == 0:
-                    raise ConfigError(f"tpem: phase {names[p]!r} of a training trial has no samples")
+                if len(piece) == 0:  # a phase that only merging left empty: the trial's own short one
+                    raise ConfigError(f"tpem: phase {names[p]!r} of training trial {_trial_name(f, i)} has no "
+                                      f"samples at the period {dt:.6g} s")
                 pieces[p].append(piece)
 
         # per phase: pad every trial to the longest one by repeating the last sample (eq. 1)
@@ -144,6 +175,8 @@ class TPEM(Detector):
         self.duration_ = t_end
         self.n_segments_ = n_seg
         self.phases_ = tuple(names)
+        #: (name, the fitted phase it joins, whether that phase follows it) of each merged short phase
+        self.merged_phases_ = merged
         self.phase_offsets_ = tuple(offsets)
         self.phase_segments_ = tuple(np.diff(offsets + [n_seg]).tolist())
         #: support points' times since the start of their phase
@@ -168,15 +201,63 @@ class TPEM(Detector):
         return self
 
     # ------------------------------------------------------------------------------------
-    def _phase_of(self, t: np.ndarray, x: FeatureSeq | None, names=None):
+    def _merge_short(self, features: list[FeatureSeq], names: tuple[str, ...], dt: float) -> tuple:
+        """The short phases of the training trials (module docstring) as ``merged_phases_``
+        entries; refused with ``short_phases=error`` or when every phase is short."""
+        short: dict[str, str] = {}  # name -> why, for its first trial
+        for i, f in enumerate(features):
+            t = np.asarray(f.t, float)
+            starts = [float(p[1]) for p in f.meta["phases"]]
+            ends = starts[1:] + [float(t[-1]) + dt]
+            for name, a, b in zip(names, starts, ends):
+                n = int(np.count_nonzero((t >= a) & (t < b)))
+                too_short = self.min_phase_duration is not None and b - a < self.min_phase_duration * (1 - RTOL)
+                if name not in short and (n == 0 or too_short):
+                    short[name] = (f"phase {name!r} of training trial {_trial_name(f, i)} lasts {b - a:.6g} s "
+                                   f"({n} samples at the period {dt:.6g} s"
+                                   + (f", min_phase_duration={self.min_phase_duration} s)" if too_short else ")"))
+        if not short:
+            return ()
+        if self.short_phases == "error":
+            raise ConfigError(f"tpem: {next(iter(short.values()))}; set detector.short_phases=merge to merge short "
+                              "phases into the next one, or a shorter feature.period")
+        kept = [n for n in names if n not in short]
+        if not kept:
+            raise ConfigError(f"tpem: every phase is short ({'; '.join(short.values())}); use align=time or a "
+                              "shorter feature.period")
+        merged = []
+        for i, name in enumerate(names):
+            if name in short:
+                after = [n for n in names[i + 1:] if n in kept]
+                before = [n for n in names[:i] if n in kept]
+                merged.append((name, after[0], True) if after else (name, before[-1], False))
+        warnings.warn("tpem: merged short phases into their neighbours: " + "; ".join(
+            f"{why} -> into {into!r}" for (name, into, _), why in zip(merged, (short[m[0]] for m in merged)))
+            + " (detector.short_phases=error refuses instead)", stacklevel=3)
+        return tuple(merged)
+
+    def _phase_of(self, t: np.ndarray, x: FeatureSeq | None, names=None, merged=None):
         """Per sample: the index of its phase (in ``names``, default the fitted phases) and
-        the phase's start time (s, on the sequence's time axis)."""
+        the phase's start time (s, on the sequence's time axis). A merged short phase
+        (``merged``, default the fitted ones) belongs to the phase after it, whose start
+        becomes its start, or to the one before it."""
         names = self.phases_ if names is None else names
+        merged = getattr(self, "merged_phases_", ()) if merged is None else merged
         if names == ("",):
             return np.zeros(len(t), np.int64), np.zeros(len(t))
         phases = (x.meta if x is not None else {}).get("phases")
         if not phases:
             raise InvalidInput("tpem (align=phases): the sequence has no meta['phases'] ([name, start] pairs)")
+        if merged:
+            into_next = {m[0]: m[2] for m in merged}
+            kept, pending = [], None
+            for name, start in phases:
+                if name not in into_next:
+                    kept.append([name, start if pending is None else pending])
+                    pending = None
+                elif into_next[name] and pending is None:
+                    pending = start
+            phases = kept or phases
         pos = {n: i for i, n in enumerate(names)}
         unknown = [p[0] for p in phases if p[0] not in pos]
         if unknown:
@@ -294,6 +375,7 @@ class TPEMMonitor(Monitor):
         self._half = 0.5 * d.segment_duration
         self._dts = float(d.segment_duration)
         self._phase_index = {n: i for i, n in enumerate(d.phases_)}
+        self._merged = {m[0]: (m[1], m[2]) for m in getattr(d, "merged_phases_", ())}
         self._timed = d.phases_ == ("",)
         self._offsets = list(d.phase_offsets_)
         self._nseg = list(d.phase_segments_)
@@ -316,15 +398,24 @@ class TPEMMonitor(Monitor):
         self._runs = [0] * self._nch
         self._phase = 0 if self._timed else None
         self._start = 0.0
+        self._pending = None  # start of merged short phases the next phase takes over
 
     def enter_phase(self, name: str, t: float) -> None:
         """The skill entered phase ``name`` at time ``t`` (s): with align=phases the hose
         follows the time since then; with align=time nothing changes."""
         if self._timed:
             return
+        if name in self._merged:  # a short phase: the next phase's hose from now, or the previous one's
+            into, after = self._merged[name]
+            if after:
+                self._pending = float(t) if self._pending is None else self._pending
+                self._phase, self._start = self._phase_index[into], self._pending
+            return
         if name not in self._phase_index:
             raise InvalidInput(f"tpem (align=phases): phase {name!r} is not one of the fitted {list(self._phase_index)}")
-        self._phase, self._start = self._phase_index[name], float(t)
+        self._phase = self._phase_index[name]
+        self._start = float(t) if self._pending is None else self._pending
+        self._pending = None
 
     def score_sample(self, t: float, x) -> list[float]:
         if self._phase is None:
@@ -374,6 +465,27 @@ class TPEMMonitor(Monitor):
         if fire:
             self.alarms.append(t)
         return fire
+
+
+def _trial_name(x: FeatureSeq, i: int) -> str:
+    """How a message names training sequence ``i``: its trial's name or source, else its
+    seed, else its position."""
+    meta = x.meta or {}
+    for key in ("name", "source"):
+        if meta.get(key):
+            return repr(str(meta[key]))
+    return f"#{i} (seed {meta['seed']})" if meta.get("seed") is not None else f"#{i}"
+
+
+def _warn_persistence(n: int, given, dt: float, features) -> None:
+    """One warning where a persistence of ``n`` samples at period ``dt`` is longer than
+    every training sequence: no alarm is possible on sequences like them."""
+    longest = max(len(f) for f in features)
+    if n > longest:
+        warnings.warn(f"tpem: l={given} is {n} samples ({(n - 1) * dt:.6g} s at {dt:.6g} s a sample), longer than every "
+                      f"training trial (at most {longest} samples, {(longest - 1) * dt:.6g} s): it can never alarm on "
+                      f"trials like them; set l to at most {longest} samples or a duration such as "
+                      f"l={max(dt, (longest // 2) * dt):.3g}s", stacklevel=3)
 
 
 def _phase_names(x: FeatureSeq) -> tuple[str, ...]:

@@ -20,6 +20,14 @@ As in the TPEM paper's baselines, a detector sees pose and wrench every ``period
   the held-out windows: a model whose scores on its own training windows are optimistic
   (a one-class SVM's support) then gets the threshold that unseen nominal trials need.
 
+- Durations: ``window`` (grid samples) and ``persistence`` (input samples in a row) are
+  counts, or durations with their unit (``"0.5s"``, ``"100ms"``): the window covers the
+  duration on the grid (ceil(d / period) samples, at least 2), the persistence the
+  input samples that cover it at the training sequences' median period. A window that no
+  nominal training trial fills is refused, and a window plus persistence longer than
+  every training trial (no alarm possible on trials like them) is one warning, both
+  naming the figures.
+
 Subclasses implement ``_fit_windows(W, y)`` and ``_score_windows(W) -> (M,)`` on
 standardised windows W (M, window, f). The batch path scores one window per call, like
 the monitor, unless the subclass declares ``_batch_invariant`` (its score of a window does
@@ -28,19 +36,20 @@ not depend on the other rows of the batch), so both give bit-identical scores.
 from __future__ import annotations
 
 import math
+import warnings
 from typing import ClassVar, Sequence
 
 import numpy as np
 
 from framework.errors import ConfigError, InvalidInput
-from framework.interfaces import Detector, FeatureSeq, Monitor
-from framework.params import in_range, integer_at_least, non_negative, positive
+from framework.interfaces import Detector, FeatureSeq, Monitor, persistent
+from framework.params import in_range, integer_at_least, non_negative, positive, samples_or_duration, to_samples
 from framework.trial import is_success
 
 TOL = 1e-6  # periods: a time stamp this close to a grid time is taken as at it
 MIN_SCALE = 1e-6  # floor of a column's standard deviation (units of the column)
 
-WINDOW_RULES = {"period": positive, "window": integer_at_least(2), "persistence": integer_at_least(1)}
+WINDOW_RULES = {"period": positive, "window": samples_or_duration(2), "persistence": samples_or_duration(1)}
 THRESHOLD_RULES = {"quantile": in_range(0.5, 1.0), "margin": non_negative}
 #: rules of the optional hold-out of nominal training trials for the threshold
 HOLDOUT_RULES = {"holdout": in_range(0.0, 0.5), "seed": integer_at_least(0)}
@@ -116,6 +125,17 @@ class WindowDetector(Detector):
     def _name(self) -> str:
         return self.plugin_name or type(self).__name__
 
+    def window_samples(self) -> int:
+        """``window`` in grid samples (a duration at ``period``)."""
+        return to_samples(self.window, self.period)
+
+    def persistence_samples(self) -> int:
+        """``persistence`` in input samples (a duration at the fitted input period)."""
+        return to_samples(self.persistence, getattr(self, "input_period_", None) or self.period)
+
+    def alarm(self, x: FeatureSeq) -> np.ndarray:
+        return persistent(self.score(x) > self.threshold, self.persistence_samples())
+
     def _grid(self, t: np.ndarray, X: np.ndarray, quats: Sequence[int]):
         """(grid indices, aligned grid samples (K, f) unstandardised, known-at rows)."""
         if len(t) > 1 and not np.all(np.diff(t) > 0):
@@ -124,7 +144,7 @@ class WindowDetector(Detector):
         return ks, align_quaternions(X[src], quats), known
 
     def _windows(self, Z: np.ndarray) -> np.ndarray:
-        w = self.window
+        w = self.window_samples()
         if len(Z) < w:
             return np.zeros((0, w, Z.shape[1]))
         return np.ascontiguousarray(np.lib.stride_tricks.sliding_window_view(Z, w, axis=0).transpose(0, 2, 1))
@@ -135,6 +155,9 @@ class WindowDetector(Detector):
         name = self._name()
         if not features:
             raise ConfigError(f"{name}: fit needs at least one training trial, got 0")
+        if self.window_samples() < 2:
+            raise ConfigError(f"{name}: window={self.window!r} is {self.window_samples()} sample at period={self.period} s;"
+                              f" allowed: at least 2 samples (window >= {2 * self.period:.6g}s)")
         if labels is not None and len(labels) != len(features):
             raise ConfigError(f"{name}: got {len(labels)} labels for {len(features)} training trials")
         cols = tuple(features[0].columns)
@@ -166,6 +189,8 @@ class WindowDetector(Detector):
         self.quaternion_columns_ = quats
         self.mean_, self.scale_ = mean, scale
         self.channels_ = ["score"]
+        steps = [np.diff(np.asarray(f.t, float)) for f in features if len(f) > 1]
+        self.input_period_ = float(np.median(np.concatenate(steps))) if steps else float(self.period)
 
         Ws, ys, seqs = [], [], []
         for f, (ks, G, _), bad in zip(features, grids, failed):
@@ -178,17 +203,21 @@ class WindowDetector(Detector):
             else:
                 # windows that end at or after the onset are anomalous; earlier ones of a
                 # failed trial are ambiguous and left out
-                end_t = ks[self.window - 1:] * self.period
+                end_t = ks[self.window_samples() - 1:] * self.period
                 after = np.ones(len(W), bool) if f.onset is None else end_t >= f.onset - TOL * self.period
                 Ws.append(W[after])
                 ys.append(np.ones(int(after.sum()), int))
-        W = np.concatenate(Ws) if Ws else np.zeros((0, self.window, len(cols)))
+        W = np.concatenate(Ws) if Ws else np.zeros((0, self.window_samples(), len(cols)))
         y = np.concatenate(ys)
         if not (y == 0).any():
+            w = self.window_samples()
+            longest = max(float(f.t[-1] - f.t[0]) for f, bad in zip(features, failed) if not bad)
             raise ConfigError(
-                f"{name}: no complete window of {self.window} samples every {self.period} s in the nominal training "
-                "trials; use longer trials or a shorter window"
+                f"{name}: no complete window of {w} samples every {self.period} s ({(w - 1) * self.period:.6g} s) in "
+                f"the nominal training trials (the longest lasts {longest:.6g} s); use longer trials or a shorter "
+                "window"
             )
+        self._warn_too_long(features)
         if self.supervised and not (y == 1).any():
             raise ConfigError(f"{name}: the failed training trials have no complete window at or after their onset")
         self._fit_windows(W, y if self.supervised else None, seqs)
@@ -199,7 +228,7 @@ class WindowDetector(Detector):
                     for f in held])
                 if not len(s):
                     raise ConfigError(f"{name}: the held-out nominal trials have no complete window of "
-                                      f"{self.window} samples; use longer trials or a shorter window")
+                                      f"{self.window_samples()} samples; use longer trials or a shorter window")
             else:
                 s = self._score_windows(W[y == 0])
             q = float(np.quantile(s, self.quantile))
@@ -207,6 +236,18 @@ class WindowDetector(Detector):
         else:
             self.threshold_ = 0.0
         return self
+
+    def _warn_too_long(self, features: Sequence[FeatureSeq]) -> None:
+        """One warning where the first possible alarm, a full window plus ``persistence``
+        input samples, comes after the end of every training trial."""
+        w, n, dt = self.window_samples(), self.persistence_samples(), self.input_period_
+        earliest = (w - 1) * self.period + (n - 1) * dt
+        longest = max(float(f.t[-1] - f.t[0]) if len(f) else 0.0 for f in features)
+        if earliest > longest * (1 + 1e-6) + 1e-12:
+            warnings.warn(
+                f"{self._name()}: window={self.window} ({w} samples every {self.period} s) and persistence="
+                f"{self.persistence} ({n} samples at {dt:.6g} s) need {earliest:.6g} s before an alarm, longer than "
+                f"every training trial (at most {longest:.6g} s): it can never alarm on trials like them", stacklevel=3)
 
     def _split_holdout(self, features: list, failed: list):
         """(fit features, their failed flags, held-out nominal features): ``holdout`` of the
@@ -234,7 +275,7 @@ class WindowDetector(Detector):
         out = np.full((len(t), 1), self.idle_score)
         if len(W):
             s = self._score_list(W)
-            last = np.searchsorted(known[self.window - 1:], np.arange(len(t)), side="right") - 1
+            last = np.searchsorted(known[self.window_samples() - 1:], np.arange(len(t)), side="right") - 1
             ok = last >= 0
             out[ok, 0] = s[last[ok]]
         return out
@@ -257,13 +298,14 @@ class WindowMonitor(Monitor):
     def __init__(self, detector: WindowDetector):
         d = detector
         self._period = float(d.period)
-        self._w = int(d.window)
+        self._w = d.window_samples()
         self._mean, self._scale = d.mean_, d.scale_
         self._quats = list(d.quaternion_columns_)
         self._ncols = len(d.columns_)
         self._score_fn = d._score_windows
         self._idle = d.idle_score
         super().__init__(detector)
+        self._len = d.persistence_samples()
 
     def reset(self) -> None:
         self._last_k = -1
