@@ -41,11 +41,12 @@ def _fail(message: str) -> None:
     sys.exit(2)
 
 
-def help_text() -> str:
+def help_text(argv: list[str] | None = None) -> str:
     plugins = registry.load_plugins()
     lines = [USAGE, "config groups (GROUP=OPTION) and their options:"]
+    dirs = [CONF_DIR, *(d for d in config_dirs(argv or []) if d.is_dir())]
     for group in GROUPS:
-        opts = registry.options(group, CONF_DIR)
+        opts = sorted(set().union(*(registry.options(group, d) for d in dirs)))
         lines.append(f"  {group:<10} {', '.join(opts) if opts else '(none installed)'}")
     lines.append("")
     lines.append("installed plugins (entry-point groups framework.<kind>s):")
@@ -62,25 +63,105 @@ def help_text() -> str:
 _OVERRIDE = re.compile(r"^[+~]{0,2}(?P<group>[a-z_]+)(@[\w.]+)?=(?P<value>[^=]*)$")
 
 
-def config_dirs(argv: list[str]) -> list[Path]:
-    """The user's config folders of Hydra's ``--config-dir`` / ``-cd`` flags (``--config-dir
-    DIR`` or ``--config-dir=DIR``): their groups' YAML files are options too."""
-    out = []
+_CONFIG_DIR_FLAGS = ("--config-dir", "-cd")
+_SEARCHPATH = re.compile(r"^\+{0,2}hydra\.searchpath=(?P<value>.*)$")
+
+
+def _without_config_dir(argv: list[str]) -> tuple[list[str], list[Path]]:
+    """``argv`` without Hydra's ``--config-dir`` / ``-cd`` flags (``--config-dir DIR`` or
+    ``--config-dir=DIR``), and their folders."""
+    rest, dirs, skip = [], [], False
     for i, arg in enumerate(argv):
-        for flag in ("--config-dir", "-cd"):
-            if arg == flag and i + 1 < len(argv):
-                out.append(Path(argv[i + 1]))
-            elif arg.startswith(flag + "="):
-                out.append(Path(arg.split("=", 1)[1]))
+        if skip:
+            skip = False
+            continue
+        if arg in _CONFIG_DIR_FLAGS and i + 1 < len(argv):
+            dirs.append(Path(argv[i + 1]))
+            skip = True
+        elif arg.startswith(tuple(f + "=" for f in _CONFIG_DIR_FLAGS)):
+            dirs.append(Path(arg.split("=", 1)[1]))
+        else:
+            rest.append(arg)
+    return rest, dirs
+
+
+def _searchpath(argv: list[str]) -> list[str]:
+    """The entries of the (last) ``hydra.searchpath=[...]`` override (``file://DIR``,
+    ``pkg://module``), as Hydra takes them."""
+    for arg in reversed(argv):
+        m = _SEARCHPATH.match(arg)
+        if m:
+            from hydra.core.override_parser.overrides_parser import OverridesParser
+
+            try:
+                value = OverridesParser.create().parse_overrides([f"hydra.searchpath={m['value']}"])[0].value()
+            except Exception:  # Hydra reports the bad syntax itself
+                return []
+            return [str(v) for v in (value if isinstance(value, list) else [value])]
+    return []
+
+
+def _entry_dir(entry: str) -> Path | None:
+    """The folder of a search path entry: ``file://DIR`` (or a bare path) as it is, ``pkg://a.b``
+    the package's folder; None where no installed package has that name."""
+    if entry.startswith("pkg://"):
+        import importlib.util
+
+        try:
+            spec = importlib.util.find_spec(entry[len("pkg://"):].strip("/").replace("/", "."))
+        except (ImportError, ValueError):
+            return None
+        locations = list(spec.submodule_search_locations or []) if spec else []
+        return Path(locations[0]) if locations else None
+    return Path(entry[len("file://"):] if entry.startswith("file://") else entry)
+
+
+def working_conf() -> Path | None:
+    """``conf/`` of the working directory, picked up automatically as a config folder
+    (unless it is the package's own)."""
+    here = Path.cwd() / "conf"
+    return here if here.is_dir() and here.resolve() != CONF_DIR.resolve() else None
+
+
+def config_dirs(argv: list[str]) -> list[Path]:
+    """The user's config folders, whose groups' YAML files are options too: Hydra's
+    ``--config-dir`` / ``-cd``, the folders of ``hydra.searchpath=[file://DIR, pkg://module]``
+    and ``conf/`` in the working directory (``working_conf``)."""
+    _, out = _without_config_dir(argv)
+    out += [d for d in map(_entry_dir, _searchpath(argv)) if d is not None]
+    here = working_conf()
+    if here is not None and all(d.resolve() != here.resolve() for d in out if d.is_dir()):
+        out.append(here)
     return out
 
 
+def with_working_conf(argv: list[str]) -> list[str]:
+    """``argv`` with ``conf/`` of the working directory (``working_conf``) added to Hydra's
+    search path, where it is not already a config folder of the command line."""
+    here = working_conf()
+    _, flagged = _without_config_dir(argv)
+    named = flagged + [d for d in map(_entry_dir, _searchpath(argv)) if d is not None]
+    if here is None or any(d.is_dir() and d.resolve() == here.resolve() for d in named):
+        return argv
+    entries = [*_searchpath(argv), f"file://{here.resolve()}"]
+    override = f"hydra.searchpath=[{','.join(entries)}]"
+    out = [a for a in argv if not _SEARCHPATH.match(a)]
+    return out + [override]
+
+
 def check_overrides(argv: list[str]) -> None:
-    """Unknown options of a config group: one line naming what is available."""
-    extra = config_dirs(argv)
-    for d in extra:
+    """Unknown options of a config group: one line naming what is available, the options
+    of the user's config folders (``config_dirs``) included."""
+    _, flagged = _without_config_dir(argv)
+    for d in flagged:
         if not d.is_dir():
             _fail(f"--config-dir {str(d)!r} is not a folder")
+    for entry in _searchpath(argv):
+        d = _entry_dir(entry)
+        if d is None or not d.is_dir():
+            _fail(f"hydra.searchpath entry {entry!r} is not a folder; allowed: file://<a folder> or "
+                  "pkg://<an installed package>")
+    extra = config_dirs(argv)
     for arg in argv:
         m = _OVERRIDE.match(arg)
         if not m or m["group"] not in GROUPS:
@@ -98,12 +179,16 @@ def precompose(argv: list[str]) -> None:
     """Compose once before Hydra's own run so that a bad override (a key that does not
     exist, a type mismatch, bad syntax) is one line, not Hydra's report. Skipped for
     multirun sweeps, whose override values are sweep expressions."""
+    argv, flagged = _without_config_dir(argv)  # composed here through the search path
     if any(a in ("-m", "--multirun") for a in argv) or any(a.startswith("-") for a in argv):
         return
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
     overrides = [a for a in argv if not a.startswith("hydra.") and not a.startswith("hydra/")]
+    entries = _searchpath(argv) + [f"file://{d.resolve()}" for d in flagged]
+    if entries:
+        overrides.append(f"hydra.searchpath=[{','.join(entries)}]")
     try:
         GlobalHydra.instance().clear()
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
@@ -240,10 +325,11 @@ def _main(argv: list[str] | None) -> None:
     except FrameworkError as exc:
         _fail(str(exc))
     if "--help" in argv or "-h" in argv:
-        print(help_text())
+        print(help_text(argv))
         return
     argv = ["--help" if a == "--hydra-help" else a for a in argv]
     check_overrides(argv)
+    argv = with_working_conf(argv)
     registry.register_configs(CONF_DIR)
     precompose(argv)
     check_output_dir(argv)
