@@ -237,14 +237,17 @@ def test_taxels_keep_the_force_and_put_it_under_the_contact():
     assert p0[5 * 4 + 1] == pytest.approx(2.0 / area)
     assert np.count_nonzero(p0) == 1
     # with spread: the force is kept whole and peaks under the contact, symmetric across
-    ps = taxels(np.array([[x, y, 0.0], [0.0, -0.014 + 0.5 * 0.004, 0.0]]), np.array([2.0, 1.0]), size, grid,
-                spread=0.002)
+    # (two separate contacts: the points of one call are one patch)
+    ps = taxels(np.array([[x, y, 0.0]]), np.array([2.0]), size, grid, spread=0.002) + \
+        taxels(np.array([[0.0, -0.014 + 0.5 * 0.004, 0.0]]), np.array([1.0]), size, grid, spread=0.002)
     assert ps.sum() * area == pytest.approx(3.0)
     grid_p = ps.reshape(7, 4)
     assert np.unravel_index(np.argmax(grid_p), grid_p.shape) == (5, 1)
     assert grid_p[0, 1] == pytest.approx(grid_p[0, 2])  # the second contact sits on the x centre line
-    # contacts off the pad and non-positive forces are not sensed
-    assert not taxels(np.array([[0.02, 0.0, 0.0], [0.0, 0.0, 0.0]]), np.array([5.0, 0.0]), size, grid, 0.002).any()
+    # a contact off the pad and non-positive forces are not sensed (several points of one
+    # sample are one patch: tests/test_tactile.py)
+    assert not taxels(np.array([[0.02, 0.0, 0.0]]), np.array([5.0]), size, grid, 0.002).any()
+    assert not taxels(np.array([[0.0, 0.0, 0.0]]), np.array([0.0]), size, grid, 0.002).any()
     assert not taxels(np.zeros((0, 3)), np.zeros(0), size, grid, 0.002).any()
 
 
@@ -255,7 +258,7 @@ def test_baxter_tactile_signals_from_recorded_contacts():
     none = (np.zeros((0, 3)), np.zeros(0))
     contacts = {"r_gripper_l_pad": [hit] * n, "r_gripper_r_pad": [none] * n}
     out = robot.signals(_recording(robot, n, np.zeros((n, 6)), {"contacts": contacts}), None, np.random.default_rng(0))
-    area = 0.016 / 4 * 0.028 / 7
+    area = robot.pad_size[0] / 4 * robot.pad_size[1] / 7
     assert out["tactile_left"].shape == (n - 20, 28)
     assert out["tactile_left"].sum(axis=1) * area == pytest.approx(np.full(n - 20, 4.0))
     assert not out["tactile_right"].any()

@@ -413,9 +413,11 @@ BAXTER = {
     #: fixed side links that carry the package's arm collision cylinders
     "side_links": ("right_upper_elbow_visual", "right_upper_forearm_visual"),
     "finger_tips": ("r_gripper_l_finger_tip", "r_gripper_r_finger_tip"),
-    #: tactile pad: 4 x 7 taxels of 4 mm pitch (estimate) on the tip's 16 x 37 mm inner face
+    #: tactile pad: 4 x 7 taxels (an estimate) spanning the whole inner face that an object
+    #: touches, the package's finger tip cylinder (diameter 16 mm, length 37 mm) made flat:
+    #: 4 x 5.29 mm taxels; (across, along the finger), m
     "pad_grid": (4, 7),
-    "pad_size": (0.016, 0.028),
+    "pad_size": (0.016, 0.037),
     "pad_mass": 0.001,  # kg, elastomer skin (estimate)
 }
 #: gripper base (sensor frame) -> ee between the pad centres along z, m: finger joint
@@ -434,11 +436,14 @@ def baxter_model() -> Model:
     j.axis = (0.0, -1.0, 0.0)
     j.limit = dict(j.limit, lower=str(-float(j.limit["upper"])), upper=str(-float(j.limit["lower"])))
     j.note = "axis flipped (package: +y, -0.020833..0) so that opening is positive"
-    grid_x = BAXTER["pad_size"][0]
     for side, sign, yaw in (("l", -1.0, 0.0), ("r", 1.0, math.pi)):
         tip = m.links[f"r_gripper_{side}_finger_tip"]
         cyl = tip.collision[0]  # radius 0.008, length 0.037, axis z, centre (0, -+0.0045, -0.015)
         r, length = cyl.size
+        if not np.allclose((2 * r, length), BAXTER["pad_size"]):
+            raise ValueError(f"baxter: the finger tip cylinder (radius {r}, length {length}) no longer matches the "
+                             f"pad size {BAXTER['pad_size']} that the taxel grid spans")
+        grid_x, length = BAXTER["pad_size"]
         face = cyl.xyz + np.array([0.0, sign * r, 0.0])
         tip.collision = []  # the pad carries the tip's contact surface
         tip.visual = [cyl]  # kept for display and for sizing the tip's inertia
