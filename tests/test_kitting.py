@@ -135,10 +135,35 @@ def test_bad_input_and_unsupported():
         KittingTask().run(robot, get("backend", "mujoco")(), "success", 0)
 
 
+def test_tactile_pads_read_a_box_held_flat(trials):
+    """The metal block held flat covers both pads' faces: pybullet reports the corners of
+    the face, which the sensed grid spans, and the pads read the grip spread over the
+    face (before the patches and the 37 mm grid: noise only, std 282 Pa, mean 0.2 kPa);
+    caught by its top edge (misgrasp) the block covers part of the pads."""
+    robot = get("robot", "baxter")()
+    pad_area = robot.pad_size[0] * robot.pad_size[1]
+    ok, mis = trials["success"], trials["misgrasp"]
+    seg = {m: (a, b) for m, a, b in ok.meta["segments"]}
+    seg_mis = {m: (a, b) for m, a, b in mis.meta["segments"]}
+    carry, empty = _window(ok, *seg[7]), _window(ok, *seg[3])
+    grip = ok.meta["pad_force_carry"] / 2  # N per pad, the engine's
+    stds = {}
+    for pad in ("tactile_left", "tactile_right"):
+        p = ok.signals[pad]
+        noise, held = p[empty].std(axis=1).mean(), p[carry].std(axis=1).mean()
+        mean = p[carry].mean()
+        stds[pad] = (noise, held, mis.signals[pad][_window(mis, *seg_mis[7])].std(axis=1).mean())
+        print(f"{pad}: std {held:.0f} Pa held flat, {stds[pad][2]:.0f} Pa misgrasp, {noise:.0f} Pa empty; "
+              f"mean {mean:.0f} Pa, the grip over the pad {grip / pad_area:.0f} Pa")
+        assert mean == pytest.approx(grip / pad_area, rel=0.15)  # the whole grip, spread over the face
+        assert held > 2.0 * noise  # uniform, so little above the noise
+    for noise, held, partial in stds.values():
+        assert partial > 20.0 * held  # an edge across the pad
+
+
 def test_tactile_pads_sense_a_held_cylinder():
-    """The pads' taxels see a held cylinder (line contacts along the fingers) above their
-    noise; a box held flat touches the pads at the corners of their collision face,
-    outside the sensed grid (the module's known limits), so this uses a cylinder."""
+    """The pads' taxels see a held cylinder (line contacts along the fingers) far above
+    their noise."""
     robot, backend = get("robot", "baxter")(), get("backend", "pybullet")()
     tr = KittingTask(**dict(FAST, object="rubber_cylinder")).run(robot, backend, "success", SEED)
     seg = {m: (a, b) for m, a, b in tr.meta["segments"]}

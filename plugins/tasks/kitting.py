@@ -49,10 +49,16 @@ Known limits (pybullet, Baxter as modelled)
       raw wrist force alternates +-39 N each cycle. ``rotational_stiffness`` 30 (or
       1000 N/m translational with 100) is calm (force std < 0.01 N), so the task runs
       its impedance with (robot.cart_stiffness_trans, rotational_stiffness).
-    * Tactile: a flat face that covers a pad touches it at the corners of the pad's
-      37 mm collision face, outside the 28 mm sensed by the 4 x 7 grid, so boxes held
-      flat read noise only on the pads; cylinders (line contacts along the finger) are
-      sensed. The engine's pad forces are in meta 'pad_force_carry'.
+    * Tactile: pybullet reports a pad's contact as at most 4 points (a box held flat: the
+      corners of the pad's 16 x 37 mm face, which the 4 x 7 grid spans; a cylinder: a
+      few points along the finger) with the force split among them arbitrarily, so the
+      robot's sensor model spreads their total force over their convex hull (or along
+      their line): a box held flat loads the pad uniformly and reads the grip (about
+      31 kPa at 20 N per finger) with a taxel std little above the noise (0.75-1.2 kPa
+      against 0.5 kPa of noise); a line contact, an edge or a partial contact
+      (misgrasp) gives a std of 40-60 kPa. What the real elastomer adds (pressure
+      peaks under a face's edges, taxel gain spread) is not modelled. The engine's pad
+      forces are in meta 'pad_force_carry'.
 
 Outcomes (trial.label; trial.onset s from t = 0; meta['anomaly'] the type)
     success          the object ends in its slot.
@@ -125,8 +131,6 @@ WALL = 0.005
 MOVEMENTS = (3, 4, 5, 7, 8, 9)
 #: the object of the demonstrations (``KittingTask.demonstrations``)
 DEMO_OBJECT = "cardboard_box"
-#: half the length of Baxter's pad face along the finger (its 37 mm collision box), m
-_PAD_HALF_LENGTH = 0.0185
 #: the DMP's integration step of the set-point schedule, s (interpolated to the control cycles)
 _DMP_DT = 0.01
 
@@ -256,7 +260,9 @@ class KittingTask(Task):
     plugin_name: ClassVar[str] = "kitting"
     outcomes: ClassVar[tuple[str, ...]] = ("success", "human_collision", "object_collision", "slip", "no_object",
                                            "misgrasp")
-    version: ClassVar[int] = 1
+    #: 2: the tactile pads sense contact patches over their whole face (cached trials of
+    #: version 1 carry the old tactile signals)
+    version: ClassVar[int] = 2
     robots: ClassVar[tuple[str, ...]] = ("baxter",)
     needs: ClassVar[tuple[str, ...]] = ("gripper", "wrist_ft", "tactile")
     backends: ClassVar[tuple[str, ...]] = ("pybullet",)
@@ -374,7 +380,7 @@ class KittingTask(Task):
             # too high, the pads overlapping the object's top by mis_overlap only, and (boxes)
             # off-centre along the pads; a cylinder's chord off its axis would be narrower
             # than the closing fingers, so it is caught high only
-            up = 2 * _half_height(obj) - mis_overlap + _PAD_HALF_LENGTH - self._grasp_height(obj)
+            up = 2 * _half_height(obj) - mis_overlap + robot.pad_size[1] / 2 - self._grasp_height(obj)
             shift = (mis_shift * obj["size"][0] if obj["shape"] == "box" else 0.0, up)
         home, pre_pick, pick, pre_place, place = self._waypoints(obj, i_obj, pick_xy, yaw, shift)
         goals = {3: pre_pick, 4: pick, 5: pre_pick, 7: pre_place, 8: place, 9: pre_place}
