@@ -233,7 +233,9 @@ def sim_config(task, robot, backend) -> dict:
     return json_safe({
         kind: dict(obj.get_params(), _target_=f"{type(obj).__module__}.{type(obj).__qualname__}")
         for kind, obj in (("task", task), ("robot", robot), ("backend", backend))
-    } | {"version": getattr(task, "version", 0)})
+    } | {"version": getattr(task, "version", 0)}
+      # a robot whose signal models changed says so by its `version` (0 adds no key: older keys hold)
+      | ({"robot_version": robot.version} if getattr(robot, "version", 0) else {}))
 
 
 def json_safe(value):

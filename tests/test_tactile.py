@@ -132,3 +132,17 @@ def test_tactile_costs_little_per_sample():
     us = (time.perf_counter() - t0) / len(contacts) * 1e6
     print(f"Baxter.tactile: {us:.1f} us per pad-sample")
     assert out.shape == (2000, NX * NY) and us < 1000.0
+
+
+def test_the_trial_cache_key_follows_the_robots_signal_version():
+    """Trials of any task on a Baxter cached before the pad model changed are not reused
+    (its `version` is in the key); a robot of version 0 keeps its old keys."""
+    from framework import registry
+    from framework.experiment import sim_config
+
+    task, backend = registry.get("task", "peg")(), registry.get("backend", "pybullet")()
+    baxter, franka = registry.get("robot", "baxter")(), registry.get("robot", "franka")()
+    for obj, name in ((task, "peg"), (backend, "pybullet"), (baxter, "baxter"), (franka, "franka")):
+        obj.plugin_name = name
+    assert sim_config(task, baxter, backend)["robot_version"] == 1
+    assert "robot_version" not in sim_config(task, franka, backend)

@@ -323,6 +323,8 @@ class Baxter(Robot):
     tcp_offset: ClassVar[float] = BAXTER_TCP_OFFSET
     #: pad links and their tactile signal names
     pads: ClassVar[dict[str, str]] = {"tactile_left": "r_gripper_l_pad", "tactile_right": "r_gripper_r_pad"}
+    #: signal-model version, part of the trial cache key: 1, contact patches over the whole pad face
+    version: ClassVar[int] = 1
     pad_size: ClassVar[tuple[float, float]] = _BAXTER["pad_size"]
     #: N/m and N s/m: contact stiffness and damping of the pads' elastomer cover
     #: (estimates: the 20 N grip compresses it by 0.4 mm); a grasp closes the fingers
