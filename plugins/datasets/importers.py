@@ -30,6 +30,11 @@ class BadFile(CorruptFileError):
         self.reason = reason
 
 
+class NotData(BadFile):
+    """A file that holds no trial data by its content (a description or readme beside
+    the data): the dataset lists it as ignored, never as a bad file."""
+
+
 @dataclass
 class Record:
     """One trial as read: ``t`` (N,) seconds on the source's clock, ``signals`` name ->
@@ -115,6 +120,11 @@ class TextTable:
         if not self.has_header:
             raise BadFile(f"has no header line, so column {column!r} cannot be found; give columns as positions (0 = time)")
         raise BadFile(f"has no column {column!r} (columns: {', '.join(self.names)})")
+
+    def column(self, column: str | int) -> list[str]:
+        """The raw cells of one column."""
+        j = self.index(column)
+        return [r[j] for r in self.rows]
 
     def floats(self, columns: Sequence[str | int]) -> np.ndarray:
         """(N, k) floats of the given columns; a non-numeric or non-finite cell is a
@@ -310,6 +320,78 @@ def to_seconds(t: np.ndarray, unit: str) -> np.ndarray:
     return np.asarray(t, float) * UNITS[unit]
 
 
+def is_time_pair(time_column) -> bool:
+    """Whether ``time_column`` names two columns: whole seconds and nanoseconds (a ROS
+    stamp exported as ``secs, nsecs``)."""
+    return isinstance(time_column, (list, tuple)) and len(time_column) == 2
+
+
+def _integers(cells: Sequence, what: str, lines: Sequence[int] | None) -> np.ndarray:
+    try:
+        return np.array([int(str(c).strip()) for c in cells], dtype=np.int64)
+    except ValueError:
+        for i, c in enumerate(cells):
+            try:
+                int(str(c).strip())
+            except ValueError:
+                at = f"line {lines[i]}" if lines is not None else f"row {i}"
+                raise BadFile(f"non-integer time cell {c!r} at {at}, column {what!r} "
+                              "(time_column=[seconds, nanoseconds] takes whole numbers)") from None
+        raise
+
+
+def parse_datetimes(cells: Sequence, fmt: str, what: str, lines: Sequence[int] | None = None) -> np.ndarray:
+    """(N,) int64 nanoseconds since the Unix epoch of date-time strings, parsed by
+    pandas with ``fmt`` (a strftime format such as ``%Y-%m-%d %H:%M:%S.%f``, or
+    ``ISO8601``); zoned stamps are converted to UTC, naive ones kept as written."""
+    import pandas as pd
+
+    try:
+        stamps = pd.to_datetime(pd.Series(list(cells), dtype=object), format=fmt, utc=False)
+    except (ValueError, TypeError) as exc:
+        for i, c in enumerate(cells):
+            try:
+                pd.to_datetime(c, format=fmt)
+            except (ValueError, TypeError):
+                at = f"line {lines[i]}" if lines is not None else f"row {i}"
+                raise BadFile(f"time cell {c!r} at {at}, column {what!r} does not match time_format {fmt!r}") from None
+        raise BadFile(f"column {what!r} does not parse with time_format {fmt!r} ({str(exc)[:120]})") from None
+    if getattr(stamps.dt, "tz", None) is not None:
+        stamps = stamps.dt.tz_convert("UTC").dt.tz_localize(None)
+    if stamps.isna().any():
+        i = int(np.argmax(stamps.isna().to_numpy()))
+        at = f"line {lines[i]}" if lines is not None else f"row {i}"
+        raise BadFile(f"empty time cell at {at}, column {what!r}")
+    return stamps.to_numpy(dtype="datetime64[ns]").astype(np.int64)
+
+
+def stamps_of(cells_of, names: Sequence[str], time_column, time_unit: str, time_format: str | None,
+              lines: Sequence[int] | None = None) -> tuple[np.ndarray, list[str]]:
+    """The time stamps of a table and the column(s) they use. ``cells_of(name)`` gives a
+    column's raw cells. A number column in ``time_unit`` gives float seconds; two
+    columns (``time_column=[secs, nsecs]``) or date-time strings (``time_format``) give
+    int64 nanoseconds, which ``on_clock`` turns into seconds without losing precision."""
+    if is_time_pair(time_column):
+        cols = [_time_name(names, c) for c in time_column]
+        secs, nsecs = (_integers(cells_of(c), c, lines) for c in cols)
+        return secs * 1_000_000_000 + nsecs, cols
+    tname = _time_name(names, time_column)
+    if time_format is not None:
+        return parse_datetimes(cells_of(tname), time_format, tname, lines), [tname]
+    return None, [tname]  # numeric: the caller reads it with its own float check
+
+
+def on_clock(stamps: Sequence[np.ndarray]) -> tuple[list[np.ndarray], int]:
+    """Float seconds of several sources' stamps on one clock, and the origin (ns) taken
+    off: int64 nanoseconds are shifted by the earliest first stamp in integers first
+    (epoch times in float64 keep only about 0.2 us), float seconds are kept."""
+    ints = [s for s in stamps if s.dtype.kind == "i"]
+    if ints and len(ints) < len(stamps):
+        raise BadFile("some files give date-time or [seconds, nanoseconds] stamps, others plain numbers")
+    origin = min(int(s[0]) for s in ints) if ints else 0
+    return [(s - origin) * 1e-9 if s.dtype.kind == "i" else s for s in stamps], origin
+
+
 # ---------------------------------------------------------------------------------------
 # Tables (one file per trial: Parquet or CSV)
 # ---------------------------------------------------------------------------------------
@@ -317,7 +399,7 @@ TIME_NAMES = ("t", "time", "timestamp", "time_s", "stamp")
 
 
 def _time_name(names: Sequence[str], time_column: str | int | None) -> str:
-    if isinstance(time_column, int):
+    if isinstance(time_column, int) and not isinstance(time_column, bool):
         if time_column >= len(names):
             raise BadFile(f"has no column {time_column} for the time (it has {len(names)} columns, counted from 0)")
         return names[time_column]
@@ -358,16 +440,20 @@ def _frame_floats(df, cols: Sequence[str]) -> np.ndarray:
     return out
 
 
-def read_table(path: Path, time_column: str | None, columns: dict | None, time_unit: str,
-               rate_tolerance: float | None) -> Record:
+def read_table(path: Path, time_column, columns: dict | None, time_unit: str,
+               rate_tolerance: float | None, time_format: str | None = None) -> Record:
     """One trial per Parquet or CSV file: a time column and one column per signal
-    component, grouped by ``columns`` (signal -> column names) or by name (``name[i]``)."""
+    component, grouped by ``columns`` (signal -> column names) or by name (``name[i]``).
+    The time is one number column (in ``time_unit``), two columns of whole seconds and
+    nanoseconds (``time_column=[secs, nsecs]``) or date-time strings (``time_format``;
+    a Parquet datetime column is read as such without one)."""
     path = Path(path)
     if path.suffix.lower() in (".parquet", ".pq"):
         df = _parquet_frame(path)
         names = [str(c) for c in df.columns]
         df.columns = names
         get = lambda cols: _frame_floats(df, cols)  # noqa: E731
+        cells_of = lambda c: df[c].astype(str).tolist() if df[c].dtype.kind not in "Mm" else df[c]  # noqa: E731
         lines = None
     else:
         table = read_text(path, header=True)
@@ -375,14 +461,17 @@ def read_table(path: Path, time_column: str | None, columns: dict | None, time_u
             raise BadFile("has no header line; a table names its columns (time, then one per signal component)")
         names = table.names
         get = table.floats
+        cells_of = lambda c: table.column(c)  # noqa: E731
         lines = table.lines
-    tname = _time_name(names, time_column)
-    mapping = {k: list(v) for k, v in columns.items()} if columns else group_columns(names, exclude=[tname])
+    ns, tcols = stamps_of(cells_of, names, time_column, time_unit, time_format, lines)
+    if ns is None and lines is None and df[tcols[0]].dtype.kind == "M":  # a Parquet datetime column
+        ns = df[tcols[0]].to_numpy(dtype="datetime64[ns]").astype(np.int64)
+    mapping = {k: list(v) for k, v in columns.items()} if columns else group_columns(names, exclude=tcols)
     for sig, cols in mapping.items():
         missing = [c for c in cols if c not in names]
         if missing:
             raise BadFile(f"has no column {', '.join(map(repr, missing))} for signal {sig!r} (columns: {', '.join(names)})")
-    t = to_seconds(get([tname])[:, 0], time_unit)
+    t = on_clock([ns])[0][0] if ns is not None else to_seconds(get(tcols)[:, 0], time_unit)
     rate = check_time(t, rate_tolerance, lines=lines)
     return Record(t, {sig: get(cols) for sig, cols in mapping.items()}, {"rate": rate})
 
@@ -549,6 +638,26 @@ UCI_ROWS = 15
 UCI_SUCCESS = ("normal", "ok")
 
 
+def _integer_row(s: str) -> bool:
+    fields = s.split()
+    return bool(fields) and all(re.fullmatch(r"[+-]?\d+", f) for f in fields)
+
+
+def uci_not_data(text: str) -> str | None:
+    """Why ``text`` is not a UCI data file, judged by its content, or None. A data file
+    is blocks of a class-name line and rows of integers, so most of its lines are rows
+    of integers; a description (the data set's ``robot.names`` or a readme) is prose."""
+    lines = [s.strip() for s in text.splitlines() if s.strip()]
+    if not lines:
+        return None  # an empty data file: read_uci names it as such
+    rows = sum(_integer_row(s) for s in lines)
+    if rows == 0 or rows < len(lines) / 2:
+        first = lines[0] if len(lines[0]) <= 60 else lines[0][:57] + "..."
+        return (f"not UCI data by its content: {rows} of {len(lines)} lines are rows of integers (a UCI file is "
+                f"blocks of a class-name line and {UCI_ROWS} rows of 6 integers); it begins {first!r}")
+    return None
+
+
 def read_uci(path: Path, period: float) -> tuple[list[Record], list[tuple[str, str]]]:
     """Blocks of a class-name line and 15 rows of six integers (Fx Fy Fz Tx Ty Tz, raw
     sensor values), ``period`` seconds apart. Returns the readable blocks and
@@ -557,6 +666,9 @@ def read_uci(path: Path, period: float) -> tuple[list[Record], list[tuple[str, s
         text = Path(path).read_text(encoding="utf-8", errors="replace")
     except OSError as exc:
         raise BadFile(f"cannot be read ({exc.strerror or exc})") from exc
+    why = uci_not_data(text)
+    if why:
+        raise NotData(why)
     blocks: list[tuple[int, str, list[tuple[int, str]]]] = []
     for n, raw in enumerate(text.splitlines(), 1):
         s = raw.strip()
@@ -772,6 +884,8 @@ def read_rosbag(path: Path, topics: dict | None, stamp: str, rate_tolerance: flo
             sigs[names] = v
         sources.append(Source(topic, t, sigs, rate))
     t, signals, meta = join(sources, where="")
+    if topics is None:  # what the defaults could not read: listed in the dataset's summary
+        meta["unread_topics"] = {tp: c.msgtype for tp, c in sorted(by_topic.items()) if tp not in chosen}
     meta["topics"] = {s: src.name for src in sources for s in src.signals}
     meta["frames"] = {s: frames[src.name] for src in sources for s in src.signals}
     if joint_names:
