@@ -30,6 +30,7 @@ import math
 import os
 import re
 from dataclasses import dataclass, field
+from decimal import Decimal
 from pathlib import Path
 from typing import Any
 
@@ -44,7 +45,9 @@ from plugins.datasets.importers import BadFile
 
 log = logging.getLogger(__name__)
 
-FORMATS = ("table", "folder", "rosbag", "rtde", "franka", "uci")
+FORMATS = ("auto", "table", "folder", "rosbag", "rtde", "franka", "uci")
+#: what ``label_from`` may name (or an integer: one component of the relative path)
+LABEL_FROM = ("path", "name", "folder", "class")
 DEFAULT_PATTERNS = {
     "table": ["*.parquet", "*.csv"],
     "folder": ["*"],
@@ -92,6 +95,11 @@ class Recorded(Dataset):
 
     param_rules = {
         "format": one_of(*FORMATS),
+        "label_from": lambda v: None if v is None or v in LABEL_FROM or (isinstance(v, int) and not isinstance(v, bool))
+        else f"null, one of {', '.join(LABEL_FROM)}, or an integer (a component of the relative path: 0 the "
+             "topmost folder, -1 the trial itself, -2 its folder)",
+        "time_format": lambda v: None if v is None or (isinstance(v, str) and v) else
+        "null, ISO8601 or a strftime format such as '%Y-%m-%d %H:%M:%S.%f'",
         "time_unit": optional(one_of(*imp.TIME_UNITS)),
         "stamp": one_of("header", "receive"),
         "period": optional(positive),
@@ -99,9 +107,11 @@ class Recorded(Dataset):
         "strict": one_of(True, False),
     }
 
-    def __init__(self, path: str | None = None, format: str = "table", pattern: str | list[str] | None = None,
+    def __init__(self, path: str | None = None, format: str = "auto", pattern: str | list[str] | None = None,
                  manifest: str | None = None, label_map: dict | None = None, default_label: str | None = None,
-                 time_column: str | None = None, time_unit: str | None = None, columns: dict | None = None,
+                 label_from: str | int | None = None,
+                 time_column: str | int | list | None = None, time_unit: str | None = None,
+                 time_format: str | None = None, columns: dict | None = None,
                  files: dict | None = None, phases_file: str | None = None, units: dict | None = None,
                  topics: dict | None = None, stamp: str = "header", period: float | None = None,
                  rate_tolerance: float | None = 0.25, strict: bool = False):
@@ -133,8 +143,15 @@ class Recorded(Dataset):
         if self.pattern is not None and not (isinstance(self.pattern, str) or _string_list(self.pattern)):
             raise ConfigError(f"{w}: pattern={self.pattern!r} is invalid; allowed: a glob or a list of globs")
         tc = self.time_column
-        if tc is not None and not ((isinstance(tc, str) and tc) or (isinstance(tc, int) and not isinstance(tc, bool) and tc >= 0)):
-            raise ConfigError(f"{w}: time_column={tc!r} is invalid; allowed: a column name, a position >= 0, or null")
+
+        def one(c) -> bool:
+            return (isinstance(c, str) and c) or (isinstance(c, int) and not isinstance(c, bool) and c >= 0)
+        if tc is not None and not (one(tc) or (imp.is_time_pair(tc) and all(one(c) for c in tc))):
+            raise ConfigError(f"{w}: time_column={tc!r} is invalid; allowed: a column name, a position >= 0, "
+                              "a pair [seconds, nanoseconds] of them, or null")
+        if imp.is_time_pair(tc) and self.time_format is not None:
+            raise ConfigError(f"{w}: time_column={list(tc)!r} (seconds and nanoseconds) and time_format="
+                              f"{self.time_format!r} exclude each other; allowed: one of them")
         for name in ("manifest", "default_label", "phases_file"):
             v = getattr(self, name)
             if v is not None and not (isinstance(v, str) and v):
@@ -163,7 +180,7 @@ class Recorded(Dataset):
                                       "for a JointState a list of up to 3 names [position, velocity, effort], "
                                       "or for any message a map of signal name -> field path, e.g. {twist_B: twist}")
         specs = self._file_specs()
-        if self.format == "folder" and not specs:
+        if self._fmt == "folder" and not specs:
             raise ConfigError(f"{w}: format folder needs files: a map of file-name glob -> "
                               "{signal, columns, units}, e.g. files={'wrench*.txt': {signal: wrench_B}}")
 
@@ -224,7 +241,29 @@ class Recorded(Dataset):
         return specs
 
     def _time_unit(self) -> str:
-        return self.time_unit or ("ms" if self.format == "franka" else "s")
+        return self.time_unit or ("ms" if self._fmt == "franka" else "s")
+
+    @property
+    def _fmt(self) -> str:
+        """The format in use: ``format``, or the one detected under ``path`` (auto)."""
+        return getattr(self, "detected_format_", None) or self.format
+
+    def detect(self, root: Path) -> str:
+        """Set and return the format of the data under ``root``: ``format`` itself, or
+        with ``auto`` the layout found (``detected_`` says what was found). Ambiguous or
+        unknown contents raise a ConfigError listing what is there."""
+        if self.format != "auto":
+            self.detected_format_, self.detected_ = self.format, f"format {self.format} (set)"
+            return self.format
+        manifest = self._manifest_path().resolve() if self.manifest else None
+        fmt, what = detect_layout(root, manifest, files=self.files is not None, topics=self.topics is not None)
+        self.detected_format_, self.detected_ = fmt, f"format {fmt} (detected: {what})"
+        log.info("%s: found %s under %s: format %s", self._where, what, root, fmt)
+        if fmt == "folder" and not self._file_specs():
+            raise ConfigError(f"{self._where}: found {what} under {root}: the folder layout needs dataset.files, a map "
+                              "of file-name glob -> {signal, columns, units}, e.g. files={'ft*.txt': {signal: wrench_B}} "
+                              "(docs/recorded.md, layout 2)")
+        return fmt
 
     def _manifest_path(self) -> Path:
         m = Path(self.manifest)
@@ -235,12 +274,14 @@ class Recorded(Dataset):
         """Every trial under ``path``; sets ``skipped_`` to (name, reason) pairs."""
         self.validate()
         root = Path(self.path)
+        self.detect(root)
         rows, skipped = self._read_manifest()
         candidates = self._discover(root)
         if not candidates:
             raise ConfigError(
-                f"{self._where}: no {self.format} trials under {root} matching {', '.join(self._patterns())}"
+                f"{self._where}: no {self._fmt} trials under {root} matching {', '.join(self._patterns())}"
             )
+        ignored: list[tuple[str, str]] = []
         by_key: dict[str, list[str]] = {}
         for rel, p in candidates:
             for k in self._keys(rel, p):
@@ -260,6 +301,9 @@ class Recorded(Dataset):
         for rel, p in candidates:
             try:
                 records, bad_parts = self._import(p)
+            except imp.NotData as exc:
+                ignored.append((rel, exc.reason))
+                continue
             except BadFile as exc:
                 skipped.append((rel, exc.reason))
                 continue
@@ -272,10 +316,12 @@ class Recorded(Dataset):
                 for row in chosen or [None]:
                     tname = _window_name(name, row)
                     try:
-                        trials.append(self._trial(rec, tname, p, row, _name_parts(rel, p)))
+                        trials.append(self._trial(rec, tname, p, row, self._label_texts(rel, p)))
                     except BadFile as exc:
                         skipped.append((tname, exc.reason))
         self.skipped_ = skipped
+        self.ignored_ = ignored
+        self.notes_ = _notes(trials, ignored)
         self._report(root, trials, skipped)
         return trials
 
@@ -286,6 +332,7 @@ class Recorded(Dataset):
         p = Path(target)
         if not p.exists():
             raise ConfigError(f"trial {p} does not exist")
+        self.detect(p)
         rel = p.name
         if self.path is not None and Path(self.path).is_dir():
             try:  # inside the dataset, parent folders name the label as they do in load()
@@ -296,7 +343,8 @@ class Recorded(Dataset):
             records, bad = self._import(p)
             if bad and not records:
                 raise BadFile("; ".join(f"{k}: {r}" for k, r in bad))
-            return [self._trial(r, p.name + r.suffix, p, None, _name_parts(rel, p), fallback_label=label) for r in records]
+            return [self._trial(r, p.name + r.suffix, p, None, self._label_texts(rel, p), fallback_label=label)
+                    for r in records]
         except BadFile as exc:
             raise CorruptFileError(f"{p}: {exc.reason}") from None
 
@@ -307,6 +355,8 @@ class Recorded(Dataset):
                         "\n".join(f"  {n}: {r}" for n, r in skipped))
         else:
             log.info("%s: read %d trials under %s, skipped 0", self._where, len(trials), root)
+        for note in self.notes_:
+            log.warning("%s: %s", self._where, note)
         if skipped and self.strict:
             raise CorruptFileError(f"{self._where}: {len(skipped)} bad file(s) under {root} (dataset.strict=true): {summary}")
         if not trials:
@@ -314,7 +364,7 @@ class Recorded(Dataset):
 
     def _patterns(self) -> list[str]:
         if self.pattern is None:
-            return DEFAULT_PATTERNS[self.format]
+            return DEFAULT_PATTERNS[self._fmt]
         return [self.pattern] if isinstance(self.pattern, str) else list(self.pattern)
 
     def _discover(self, root: Path) -> list[tuple[str, Path]]:
@@ -325,7 +375,7 @@ class Recorded(Dataset):
             return any(fnmatch.fnmatch(name, q) for q in pats)
 
         manifest = self._manifest_path().resolve() if self.manifest else None
-        if self.format == "folder":
+        if self._fmt == "folder":
             if root.is_file():
                 raise ConfigError(f"{self._where}: format folder needs a folder of trial folders, {root} is a file")
             globs = [s.pattern for s in self._file_specs()]
@@ -338,7 +388,7 @@ class Recorded(Dataset):
                 if any(fnmatch.fnmatch(n, g) for n in names for g in globs):
                     found.append((_rel(dp, root), dp))
             return sorted(found)
-        if self.format == "rosbag":
+        if self._fmt == "rosbag":
             if root.is_file() or imp.is_ros2_bag(root):
                 return [(root.name, root)]
             found = []
@@ -376,9 +426,9 @@ class Recorded(Dataset):
         return {_norm(k) for k in (rel, stem_rel, p.name, p.stem)}
 
     def _import(self, p: Path) -> tuple[list[imp.Record], list[tuple[str, str]]]:
-        fmt, tu, tol = self.format, self._time_unit(), self.rate_tolerance
+        fmt, tu, tol = self._fmt, self._time_unit(), self.rate_tolerance
         if fmt == "table":
-            return [imp.read_table(p, self.time_column, self.columns, tu, tol)], []
+            return [imp.read_table(p, self.time_column, self.columns, tu, tol, self.time_format)], []
         if fmt == "folder":
             return [self._read_folder(p)], []
         if fmt == "rtde":
@@ -396,7 +446,7 @@ class Recorded(Dataset):
         files = sorted(f for f in folder.iterdir() if f.is_file() and not f.name.startswith("."))
         tu = self._time_unit()
         units = self.units or {}
-        sources = []
+        read = []  # (file name, raw stamps, signals, lines)
         for spec in self._file_specs():
             matches = [f for f in files if fnmatch.fnmatch(f.name, spec.pattern)]
             if not matches:
@@ -408,43 +458,79 @@ class Recorded(Dataset):
             f = matches[0]
             try:
                 table = imp.read_text(f)
-                tcol = table.index(self.time_column) if self.time_column else 0
-                t = imp.to_seconds(table.floats([tcol])[:, 0], tu)
-                rate = imp.check_time(t, self.rate_tolerance, lines=table.lines)
+                tc = self.time_column if self.time_column is not None else 0
+                ns, tcols = imp.stamps_of(table.column, table.names, tc, tu, self.time_format, table.lines)
+                t = ns if ns is not None else imp.to_seconds(table.floats(tcols)[:, 0], tu)
+                tidx = [table.index(c) for c in tcols]
                 sigs = {}
                 for e in spec.entries:
-                    cols = e.get("columns") or [j for j in range(len(table.names)) if j != tcol]
+                    cols = e.get("columns") or [j for j in range(len(table.names)) if j not in tidx]
                     v = table.floats(cols)
                     u = e.get("units", units.get(e["signal"]))
                     sigs[e["signal"]] = v * imp.unit_factors(1 if u is None else u, v.shape[1], f"{self._where}: {f.name}")
             except BadFile as exc:
                 raise BadFile(f"{f.name}: {exc.reason}") from None
-            sources.append(imp.Source(f.name, t, sigs, rate))
-        if not sources:
+            read.append((f.name, t, sigs, table.lines))
+        if not read:
             raise BadFile("none of the files in dataset.files is present")
+        sources = []
+        clock, origin = imp.on_clock([r[1] for r in read])
+        for (name, _, sigs, lines), t in zip(read, clock):
+            try:
+                rate = imp.check_time(t, self.rate_tolerance, lines=lines)
+            except BadFile as exc:
+                raise BadFile(f"{name}: {exc.reason}") from None
+            sources.append(imp.Source(name, t, sigs, rate))
         t, signals, meta = imp.join(sources)
         meta["files"] = {s: src.name for src in sources for s in src.signals}
         meta["rate"] = max(src.rate for src in sources)
         meta["units_applied"] = True
         if self.phases_file:
+            # a trial whose phases cannot be read keeps its data and says why (phases_missing):
+            # only a detector that follows the phases leaves it out (plugins/protocols/train_test.py)
             found = [f for f in files if fnmatch.fnmatch(f.name, self.phases_file)]
-            if len(found) > 1:
-                raise BadFile(f"{len(found)} files match phases_file {self.phases_file!r}")
-            if found:
-                meta["phases"] = _read_phases(found[0], tu)
+            try:
+                if len(found) > 1:
+                    raise BadFile(f"{len(found)} files match phases_file {self.phases_file!r} "
+                                  f"({', '.join(f.name for f in found)})")
+                if not found:
+                    raise BadFile(f"no file matching phases_file {self.phases_file!r}")
+                meta["phases"] = _read_phases(found[0], tu, shift_ns=origin)
+            except BadFile as exc:
+                meta["phases_missing"] = exc.reason
         return imp.Record(t, signals, meta)
 
     # -- records to trials ----------------------------------------------------------------
-    def _label(self, name_parts: list[str], intrinsic: str | None) -> str | None:
-        """The first label_map pattern that matches, trying the format's own label
-        (UCI class) and then the trial's name and parent folders, innermost first."""
+    def _label_texts(self, rel: str, p: Path) -> list[str]:
+        """What label_map searches for the trial at ``rel`` (its path relative to
+        dataset.path), by ``label_from``: ``path`` (default) the relative path itself,
+        ``name`` the trial's own name (a file without its extension), ``folder`` the
+        folder that holds it, an integer k the k-th component of the relative path.
+        (``class``, the UCI class name, is the record's own label: see ``_label``.)"""
+        r = Path(rel)
+        how = self.label_from
+        if how is None or how == "path":
+            return [r.as_posix()]
+        if how == "name":
+            return [p.stem if p.is_file() else r.name]
+        if how == "folder":
+            return [r.parent.name] if r.parent.name else []
+        if how == "class":
+            return []
+        parts = r.parts
+        return [parts[how]] if -len(parts) <= how < len(parts) else []
+
+    def _label(self, texts: list[str], intrinsic: str | None) -> str | None:
+        """The first label_map pattern that matches, trying the format's own label (the
+        UCI class, unless label_from names another part) and then ``texts``."""
         patterns = self._label_patterns()
-        for part in ([intrinsic] if intrinsic else []) + name_parts:
+        first = [intrinsic] if intrinsic and self.label_from in (None, "class") else []
+        for part in first + texts:
             for rx, label in patterns:
                 m = rx.search(part)
                 if m:
                     return m.expand(label)
-        if intrinsic is not None and self.format == "uci":
+        if intrinsic is not None and self._fmt == "uci":
             return "success" if intrinsic in imp.UCI_SUCCESS else intrinsic
         return self.default_label
 
@@ -472,8 +558,8 @@ class Recorded(Dataset):
             label = fallback_label
         if label is None:
             raise BadFile(
-                f"no label: no manifest row, no label_map pattern matches {', '.join(map(repr, parts))}, "
-                "and dataset.default_label is null"
+                f"no label: no manifest row, no label_map pattern matches {', '.join(map(repr, parts)) or 'nothing'} "
+                f"(dataset.label_from={self.label_from or 'path'}), and dataset.default_label is null"
             )
         onset = row.onset if row is not None else None
         if onset is not None and not 0 <= onset <= duration:
@@ -485,7 +571,7 @@ class Recorded(Dataset):
                     raise BadFile(f"units are given for {sig!r}, which this trial lacks (it has {', '.join(signals)})")
                 signals[sig] = signals[sig] * imp.unit_factors(spec, signals[sig].shape[1], f"{self._where}: units[{sig!r}]")
 
-        meta: dict[str, Any] = {"name": name, "source": str(p), "format": self.format}
+        meta: dict[str, Any] = {"name": name, "source": str(p), "format": self._fmt}
         meta.update({k: v for k, v in rec.meta.items() if k not in ("phases", "units_applied")})
         meta["rate"] = float(rec.meta.get("rate") or 1.0 / float(np.median(np.diff(t_rel))))
         if "phases" in rec.meta:
@@ -527,7 +613,7 @@ class Recorded(Dataset):
                 skipped.append((f"{mp.name} line {line}", "empty 'trial' cell"))
                 continue
             row = ManifestRow(line, key, base=key)
-            if self.format == "uci" and "#" in key:
+            if self._fmt == "uci" and "#" in key:
                 row.base, k = key.rsplit("#", 1)
                 row.suffix = "#" + k
             try:
@@ -565,12 +651,148 @@ def _norm(key: str) -> str:
     return key.rstrip("/")
 
 
-def _name_parts(rel: str, p: Path) -> list[str]:
-    """The names label_map searches: the trial (a file without its extension) and
-    then its parent folders below dataset.path, innermost first."""
-    r = Path(rel)
-    leaf = p.stem if p.is_file() else r.name
-    return [leaf] + [x for x in reversed(r.parent.parts) if x not in ("", ".")]
+def _notes(trials: list[Trial], ignored: list[tuple[str, str]]) -> list[str]:
+    """Lines for the load summary beside the skipped files: files ignored as not data,
+    and bag topics that the default topics did not read (with their types)."""
+    notes = [f"ignored {n}: {r}" for n, r in ignored]
+    unread: dict[tuple[str, str], int] = {}
+    for tr in trials:
+        for topic, typ in (tr.meta.get("unread_topics") or {}).items():
+            unread[(topic, typ)] = unread.get((topic, typ), 0) + 1
+    if unread:
+        listed = ", ".join(f"{t} ({typ}, in {n} of {len(trials)} bags)" for (t, typ), n in sorted(unread.items()))
+        notes.append(f"topics not read (no default signal for their type): {listed}; read them with dataset.topics, "
+                     "e.g. topics={<topic>: {twist_B: twist}} (a map of signal -> field path)")
+    return notes
+
+
+#: file suffixes by the layout they suggest
+_TABLE_SUFFIXES = (".parquet", ".pq")
+_TEXT_SUFFIXES = (".txt", ".csv", ".dat", ".tsv", ".log")
+
+
+def _csv_kind(path: Path) -> str:
+    """``rtde``, ``franka`` or ``table`` by a CSV file's header line."""
+    try:
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            header = fh.readline()
+    except OSError:
+        return "table"
+    names = {n.strip().strip('"') for n in re.split(r"[,;\t]", header)}
+    if "timestamp" in names and any(n.startswith("actual_") for n in names):
+        return "rtde"
+    if any(n.startswith(("O_T_EE", "tau_J", "O_F_ext_hat_K")) for n in names):
+        return "franka"
+    return "table"
+
+
+def _is_uci(path: Path) -> bool:
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return False
+    if imp.uci_not_data(text) is not None:
+        return False
+    lines = [x.strip() for x in text.splitlines() if x.strip()]
+    return bool(lines) and not imp._integer_row(lines[0]) and any(len(x.split()) == 6 for x in lines[1:3])
+
+
+def detect_layout(root: Path, manifest: Path | None = None, files: bool = False, topics: bool = False) -> tuple[str, str]:
+    """(format, what was found) of the recorded data under ``root``: ROS bags, UCI
+    blocks (by content), tables (Parquet, CSV; UR RTDE and libfranka CSV by their
+    header, libfranka JSON) or a folder per trial (folders holding text files whose
+    names, digits aside, recur from folder to folder, each once). ``files`` or
+    ``topics`` set say folder or rosbag. A ConfigError lists what was found where it
+    is ambiguous or nothing is recognised."""
+    if files:
+        return "folder", "dataset.files set"
+    if topics:
+        return "rosbag", "dataset.topics set"
+    kinds: dict[str, list[str]] = {}
+
+    def add(kind: str, rel: str) -> None:
+        kinds.setdefault(kind, []).append(rel)
+
+    def classify(p: Path, rel: str) -> str | None:
+        suf = p.suffix.lower()
+        if suf == ".bag":
+            return "rosbag"
+        if suf in _TABLE_SUFFIXES:
+            return "table"
+        if suf in (".json", ".jsonl"):
+            return "franka"
+        if suf in (".data", ".txt") and _is_uci(p):
+            return "uci"
+        if suf == ".csv":
+            return _csv_kind(p)
+        return None
+
+    if root.is_file():
+        kind = classify(root, root.name)
+        if kind is None:
+            raise ConfigError(f"dataset recorded: cannot tell the format of {root}; set dataset.format "
+                              f"(allowed: {', '.join(FORMATS[1:])})")
+        return kind, f"one {kind} file"
+    if imp.is_ros2_bag(root):
+        return "rosbag", "one ROS 2 bag"
+    texts: dict[Path, list[str]] = {}
+    others: list[str] = []
+    for d, dirs, names in os.walk(root):
+        dp = Path(d)
+        keep = []
+        for x in sorted(dirs):
+            if x.startswith("."):
+                continue
+            if imp.is_ros2_bag(dp / x):
+                add("rosbag", _rel(dp / x, root))
+            else:
+                keep.append(x)
+        dirs[:] = keep
+        for n in sorted(names):
+            p = dp / n
+            if n.startswith(".") or (manifest is not None and p.resolve() == manifest):
+                continue
+            if p.suffix.lower() in _TEXT_SUFFIXES:
+                texts.setdefault(dp, []).append(n)
+            kind = classify(p, _rel(p, root))
+            if kind is not None:
+                add(kind, _rel(p, root))
+            elif p.suffix.lower() not in _TEXT_SUFFIXES:
+                others.append(n)
+    # a folder per trial: several folders, each holding text files whose names (digits
+    # aside) recur from folder to folder and appear once in each
+    sig = {d: [re.sub(r"\d+", "#", n) for n in ns] for d, ns in texts.items()}
+    single = {d: set(v) for d, v in sig.items() if len(v) == len(set(v)) and d != root}
+    counts: dict[str, int] = {}
+    for v in single.values():
+        for x in v:
+            counts[x] = counts.get(x, 0) + 1
+    trial_dirs = [d for d, v in single.items() if any(counts[x] >= 2 for x in v)]
+    if len(trial_dirs) >= 2 and len(trial_dirs) >= len(sig) / 2:
+        inside = {_rel(d / n, root) for d in trial_dirs for n in texts[d]}
+        for k in list(kinds):
+            kinds[k] = [r for r in kinds[k] if r not in inside]
+            if not kinds[k]:
+                del kinds[k]
+        example = sorted(trial_dirs)[0]
+        add_folder = (f"{len(trial_dirs)} trial folders (e.g. {_rel(example, root)} holding "
+                      f"{', '.join(texts[example])})")
+        if not kinds:
+            return "folder", add_folder
+        kinds["folder"] = [add_folder]
+    if len(kinds) == 1:
+        kind, found = next(iter(kinds.items()))
+        what = {"rosbag": "ROS bags", "uci": "UCI data files", "table": "tables", "rtde": "UR RTDE logs",
+                "franka": "libfranka state files"}[kind]
+        return kind, f"{len(found)} {what}"
+    if not kinds:
+        seen = sorted({Path(n).suffix or n for ns in texts.values() for n in ns} | {Path(n).suffix or n for n in others})
+        raise ConfigError(f"dataset recorded: found no trials under {root} (files: {', '.join(seen) or 'none'}); "
+                          f"set dataset.format (allowed: {', '.join(FORMATS[1:])})")
+    found = "; ".join(f"{k}: {len(v) if k != 'folder' else v[0]}" + ("" if k == "folder" else f" (e.g. {v[0]})")
+                      for k, v in sorted(kinds.items()))
+    raise ConfigError(f"dataset recorded: the layout under {root} is ambiguous ({found}); set dataset.format to one "
+                      f"of {', '.join(sorted(kinds))} (and dataset.pattern to choose the files)")
 
 
 def _window_name(name: str, row: ManifestRow | None) -> str:
@@ -605,9 +827,10 @@ def _cell(s: str) -> Any:
         return s
 
 
-def _read_phases(path: Path, time_unit: str) -> list[list]:
+def _read_phases(path: Path, time_unit: str, shift_ns: int = 0) -> list[list]:
     """Phase start times, one a line: ``t``, ``name t`` or ``t name`` (comma or space
-    separated), on the clock of the data files."""
+    separated), on the clock of the data files (``shift_ns`` taken off, in decimal: the
+    origin of data files stamped in epoch nanoseconds)."""
     out = []
     try:
         lines = path.read_text(encoding="utf-8", errors="replace").splitlines()
@@ -622,7 +845,8 @@ def _read_phases(path: Path, time_unit: str) -> list[list]:
         if len(nums) != 1 or len(fields) > 2:
             raise BadFile(f"{path.name}: line {n} is not a phase start time ('t', 'name t' or 't name'): {s!r}")
         name = next((f for f in fields if f not in nums), f"phase{len(out)}")
-        t = float(nums[0]) * imp.UNITS[time_unit]
+        t = float(nums[0]) * imp.UNITS[time_unit] if not shift_ns else float(
+            Decimal(nums[0]) * Decimal(repr(imp.UNITS[time_unit])) - Decimal(shift_ns) / Decimal(10**9))
         if out and t <= out[-1][1]:
             raise BadFile(f"{path.name}: phase start times must increase (line {n}: {t:g} s after {out[-1][1]:g} s)")
         out.append([name, t])
