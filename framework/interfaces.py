@@ -709,6 +709,11 @@ class Detector(Plugin, ABC):
         needs (e.g. a parameter that must agree with the feature's), or None."""
         return None
 
+    def needs_meta(self) -> tuple[str, ...]:
+        """Trial meta keys these parameters read (e.g. ``phases``): a protocol leaves out,
+        naming them, the recorded trials that lack one."""
+        return ()
+
     # -- to implement ---------------------------------------------------------------------
     @abstractmethod
     def fit(self, features: Sequence[FeatureSeq], labels: Sequence[str] | None = None) -> "Detector":

@@ -75,6 +75,9 @@ class TPEM(Detector):
         return int(self.l)
 
     # ------------------------------------------------------------------------------------
+    def needs_meta(self) -> tuple[str, ...]:
+        return ("phases",) if self.align == "phases" else ()
+
     def fit(self, features: Sequence[FeatureSeq], labels=None) -> "TPEM":
         self.validate()
         features = list(features)

@@ -212,10 +212,18 @@ class SimulatedTrials:
                 "unachieved": float(getattr(self, "unachieved_test", 0))}  # test trials left out
 
 
+#: protocol.test as conf/protocol/train_test.yaml sets it; a dataset refuses any other
+DEFAULT_TEST = {"success": 20, "failure": 20}
+
+
 class DatasetTrials:
     """Trials read by a dataset plugin. A trial whose ``meta['split']`` is ``train`` or
-    ``test`` goes there; the others are split by ``protocol.train`` (outcome -> count,
-    drawn with the experiment's seed), and every trial not drawn for training is a test trial."""
+    ``test`` goes there; the others are split by ``protocol.train`` (label -> count,
+    drawn with the experiment's seed; ``success`` and ``failure``, where no trial has
+    that label, draw from every successful or failed label), and every trial not drawn
+    for training is a test trial. ``protocol.test`` counts are refused: they would be
+    ignored. Trials lacking a meta key the detector needs (``Detector.needs_meta``, e.g.
+    ``phases``) are left out and listed with the dataset's skipped files."""
 
     provided = None  # the signals are known once read; the feature checks them per trial
 
@@ -225,6 +233,13 @@ class DatasetTrials:
         self.seed = ctx.seed
         self.train_request = {str(k): int(v) for k, v in dict(protocol.train or {}).items()}
         name = self.dataset.plugin_name
+        test = {str(k): v for k, v in dict(protocol.test or {}).items()}
+        if test != DEFAULT_TEST:
+            raise ConfigError(
+                f"protocol.test={test} does not apply to dataset {name!r}: its test trials are every trial not drawn "
+                "for training; allowed: protocol.train counts (label -> n) or a manifest's split column")
+        needs = getattr(self.detector, "needs_meta", None)
+        self.needs_meta = tuple(needs()) if callable(needs) else ()
         # failed training trials: known where protocol.train asks for them, else only once read
         self.failed_trials = True if any(n > 0 and not is_success(o) for o, n in self.train_request.items()) else None
         self.train_source = f"protocol.train of dataset {name!r}"
@@ -236,13 +251,18 @@ class DatasetTrials:
         trials = self.dataset.load()
         if not trials:
             raise ConfigError(f"dataset {self.dataset.plugin_name!r} yielded no trials")
+        trials = self._with_needed_meta(trials)
         fixed = {i: t.meta.get("split") for i, t in enumerate(trials) if t.meta.get("split") in ("train", "test")}
         free = [i for i in range(len(trials)) if i not in fixed]
         rng = np.random.default_rng(self.seed)
         order = [free[j] for j in rng.permutation(len(free))]
         train_idx = [i for i, s in fixed.items() if s == "train"]
+        labels = {t.label for t in trials}
         for outcome, n in self.train_request.items():
-            pool = [i for i in order if trials[i].label == outcome]
+            if outcome in ("success", "failure") and outcome not in labels:  # every successful / failed label
+                pool = [i for i in order if is_success(trials[i].label) == (outcome == "success")]
+            else:
+                pool = [i for i in order if trials[i].label == outcome]
             if len(pool) < n and not any(s == "train" for s in fixed.values()):
                 raise ConfigError(
                     f"protocol.train.{outcome}={n}, but dataset {self.dataset.plugin_name!r} has only "
@@ -266,9 +286,40 @@ class DatasetTrials:
         self.n_read = len(trials)
         return train, test
 
+    def _with_needed_meta(self, trials):
+        """The trials that have every meta key the detector needs; the others are added
+        to the dataset's skipped list with the reason the dataset gave (``<key>_missing``)."""
+        if not self.needs_meta:
+            return trials
+        keep, left = [], []
+        for t in trials:
+            lacking = [k for k in self.needs_meta if not t.meta.get(k)]
+            if not lacking:
+                keep.append(t)
+                continue
+            why = "; ".join(t.meta.get(f"{k}_missing") or f"no {k}" for k in lacking)
+            left.append((t.meta.get("name", "?"), f"detector {self.detector.plugin_name!r} needs "
+                                                   f"{', '.join(lacking)}: {why}"))
+        if left:
+            skipped = list(getattr(self.dataset, "skipped_", None) or []) + left
+            self.dataset.skipped_ = skipped
+            listed = "; ".join(f"{n}: {r}" for n, r in left)
+            if getattr(self.dataset, "strict", False):
+                raise ConfigError(f"{len(left)} trial(s) lack what detector {self.detector.plugin_name!r} needs "
+                                  f"(dataset.strict=true): {listed}")
+            import warnings
+
+            warnings.warn(f"left out {len(left)} trial(s) without {', '.join(self.needs_meta)}: {listed}", stacklevel=2)
+        return keep
+
     def describe(self) -> list[str]:
         skipped = getattr(self.dataset, "skipped_", None) or []
-        return [f"            read {self.n_read} trials from {self.dataset.plugin_name}, skipped {len(skipped)}"]
+        lines = [f"            read {self.n_read} trials from {self.dataset.plugin_name}, skipped {len(skipped)}"]
+        found = getattr(self.dataset, "detected_", None)
+        if found:
+            lines.append(f"            {found}")
+        lines += [f"            {note}" for note in getattr(self.dataset, "notes_", None) or []]
+        return lines
 
     def metrics(self) -> dict[str, float]:
         return {"trials_read": float(self.n_read), "trials_skipped": float(len(getattr(self.dataset, "skipped_", None) or []))}
