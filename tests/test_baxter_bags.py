@@ -147,7 +147,7 @@ def test_the_example_runs_from_the_command_line(tmp_path):
         write_baxter_bag(tmp_path / "logs" / "failed" / f"f{i}.bag", 10 + i, n=120, push=True)
     r = subprocess.run([sys.executable, "-m", "framework", f"--config-dir={EXAMPLE.parent.parent}",
                         "experiment=baxter_kitting_bags", f"dataset.path={tmp_path / 'logs'}", "detector=ocsvm",
-                        "protocol.train.success=2", "protocol.test.success=1", "protocol.test.failure=2",
+                        "protocol.train.success=2",
                         "figures=false"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     assert "read 5 trials" in r.stdout and "feature=kitting_multimodal detector=ocsvm" in r.stdout

@@ -59,7 +59,7 @@ def table_dataset(root: Path, n_ok=8, n_bad=4, rate=100.0, n=60, pose=False) -> 
     return root
 
 
-LABELS = {"^success$": "success", "^failure$": "collision"}
+LABELS = {"^success/": "success", "^failure/": "collision"}  # over the path relative to dataset.path
 
 
 # ---------------------------------------------------------------------------------------
@@ -75,24 +75,24 @@ def test_table_layout_labels_from_parent_folders(tmp_path):
     assert tr["wrench_B"].shape == (60, 6)
 
 
-def test_label_regex_with_groups_and_innermost_first(tmp_path):
+def test_label_regex_with_groups_over_the_relative_path(tmp_path):
     rows = wrench_rows(10).tolist()
     write_csv(tmp_path / "cell_a" / "collision_03.csv", WRENCH_HEADER, rows)
     write_csv(tmp_path / "cell_a" / "ok_01.csv", WRENCH_HEADER, rows)
     write_csv(tmp_path / "cell_b" / "misc.csv", WRENCH_HEADER, rows)
-    ds = make(path=str(tmp_path), label_map={r"^(?P<what>[a-z]+)_\d+$": r"\g<what>", "^cell_b$": "success_b"})
+    ds = make(path=str(tmp_path), label_map={r"/(?P<what>[a-z]+)_\d+\.csv$": r"\g<what>", "^cell_b/": "success_b"})
     labels = {t.meta["name"]: t.label for t in ds.load()}
     assert labels == {"cell_a/collision_03.csv": "collision", "cell_a/ok_01.csv": "ok", "cell_b/misc.csv": "success_b"}
 
 
 def test_unlabelled_trials_are_skipped_and_reported(tmp_path, caplog):
     table_dataset(tmp_path, 2, 1)
-    ds = make(path=str(tmp_path), label_map={"^success$": "success"})
+    ds = make(path=str(tmp_path), label_map={"^success/": "success"})
     with caplog.at_level(logging.WARNING):
         trials = ds.load()
     assert len(trials) == 2
     assert ds.skipped_ == [("failure/run00.csv", ds.skipped_[0][1])]
-    assert "no label" in ds.skipped_[0][1] and "'failure'" in ds.skipped_[0][1]
+    assert "no label" in ds.skipped_[0][1] and "'failure/run00.csv'" in ds.skipped_[0][1]
     assert "failure/run00.csv: no label" in caplog.text and "skipped 1" in caplog.text
     assert len(make(path=str(tmp_path), default_label="success").load()) == 3
 
@@ -176,7 +176,7 @@ def test_config_errors_are_one_line(tmp_path):
         make().validate()
     with pytest.raises(ConfigError, match=f"path {tmp_path / 'nope'} does not exist"):
         make(path=str(tmp_path / "nope")).validate()
-    with pytest.raises(ConfigError, match="format='hdf5' is invalid; allowed: one of 'table', 'folder'"):
+    with pytest.raises(ConfigError, match="format='hdf5' is invalid; allowed: one of 'auto', 'table', 'folder'"):
         make(path=str(tmp_path), format="hdf5").validate()
     with pytest.raises(ConfigError, match="label_map pattern '\\(' is not a regular expression"):
         make(path=str(tmp_path), label_map={"(": "x"}).validate()
@@ -185,6 +185,8 @@ def test_config_errors_are_one_line(tmp_path):
     with pytest.raises(ConfigError, match="format folder needs files"):
         make(path=str(tmp_path), format="folder").validate()
     with pytest.raises(ConfigError, match="no table trials under"):
+        make(path=str(tmp_path), format="table").load()
+    with pytest.raises(ConfigError, match="found no trials under .*set dataset.format"):
         make(path=str(tmp_path)).load()
 
 
@@ -233,7 +235,7 @@ def test_folder_layout_joins_files_converts_units_and_reads_phases(tmp_path):
     (tmp_path / "robot1" / "ok" / "trial_01" / "phases.txt").write_text("approach 0.0\ncontact,0.12\n0.3\n")
     folder_trial(tmp_path / "robot1" / "failed" / "trial_02", step=0.2)
     ds = make(path=str(tmp_path), format="folder", files=FOLDER_FILES, phases_file="phases*.txt",
-              label_map={"^ok$": "success", "^failed$": "collision"})
+              label_from=-2, label_map={"^ok$": "success", "^failed$": "collision"})  # -2: the trial folder's folder
     trials = {t.meta["name"]: t for t in ds.load()}
     assert ds.skipped_ == []
     tr = trials["robot1/ok/trial_01"]
@@ -265,13 +267,16 @@ def test_folder_layout_bad_folders_are_named(tmp_path):
     (tmp_path / "bad_phases" / "phases.txt").write_text("0.2\n0.1\n")
     ds = make(path=str(tmp_path), format="folder", files=FOLDER_FILES, default_label="success", phases_file="phases.txt")
     trials = ds.load()
-    assert [t.meta["name"] for t in trials] == ["good"]
+    # bad phases do not drop a trial: it keeps its data and says why it has no phases
+    assert [t.meta["name"] for t in trials] == ["bad_phases", "good"]
+    assert "phase start times must increase" in trials[0].meta["phases_missing"] and "phases" not in trials[0].meta
+    assert trials[1].meta["phases_missing"] == "no file matching phases_file 'phases.txt'"
     reasons = dict(ds.skipped_)
     assert reasons["no_joints"].startswith("no file matching 'joints.csv' (files: ft_force_log.txt, notes.md)")
     assert reasons["ragged"].startswith("ft_force_log.txt: ragged rows: line 51 has 3 fields, expected 7")
     assert reasons["two_ft"] == "2 files match '*force*.txt' (ft_force_b.txt, ft_force_log.txt)"
     assert reasons["mixed"].startswith("joints.csv: a mix of sample rates")
-    assert "phase start times must increase" in reasons["bad_phases"]
+    assert "bad_phases" not in reasons
 
 
 # ---------------------------------------------------------------------------------------
@@ -378,7 +383,7 @@ def test_cli_runs_on_a_recorded_folder(tmp_path):
     table_dataset(tmp_path / "logs", 6, 2, pose=True)
     (tmp_path / "logs" / "success" / "empty.csv").write_text("")
     r = run_cli(["dataset=recorded", f"dataset.path={tmp_path / 'logs'}", "dataset.default_label=success",
-                 "dataset.label_map=[['^failure$',collision]]", "feature=skill_frame", "feature.period=0.01",
+                 "dataset.label_map=[['^failure/',collision]]", "feature=skill_frame", "feature.period=0.01",
                  "detector=tpem", "detector.l=3", "protocol.train.success=4", "tracking=none", "figures=false"],
                 tmp_path)
     assert r.returncode == 0, r.stderr[-3000:]
