@@ -22,9 +22,9 @@ dataset:
     /robot/limb/right/endpoint_state: {pose_B_E: pose, twist_B: twist}   # any message: signal -> field path
     /robotiq_ft_wrench: ft_E      # a WrenchStamped: force then torque
   stamp: header                   # receive: the bag's record times, where the driver leaves headers empty
-  label_map:                      # the folder names (searched innermost first)
-    "^success$": success
-    "^failed$": failure
+  label_map:                      # over the bag's path relative to dataset.path (label_from: path)
+    "^success/": success
+    "^failed/": failure
 
 feature:
   modalities: [wrench, velocity]  # the bags carry no tactile pads
