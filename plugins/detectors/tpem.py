@@ -101,6 +101,9 @@ class TPEM(Detector):
         return to_samples(self.l, self.period_)
 
     # ------------------------------------------------------------------------------------
+    def needs_meta(self) -> tuple[str, ...]:
+        return ("phases",) if self.align == "phases" else ()
+
     def fit(self, features: Sequence[FeatureSeq], labels=None) -> "TPEM":
         self.validate()
         features = list(features)
