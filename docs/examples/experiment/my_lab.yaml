@@ -23,9 +23,9 @@ dataset:
   files:
     "ft.txt": {signal: wrench_B, columns: [1, 2, 3, 4, 5, 6], units: [N, N, N, Nm, Nm, Nm]}
   phases_file: "phases.txt"
-  label_map:                 # the folder names (searched innermost first)
-    "^ok$": success
-    "^failed$": failure
+  label_map:                 # matched against each trial's path under `path` (ok/trial_00)
+    "^ok/": success
+    "^failed/": failure
 
 feature:
   signals: [wrench_B]
