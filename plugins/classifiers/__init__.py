@@ -1,0 +1,1 @@
+"""Trial classifiers: detectors that name the failure kind of a whole trial (base.py)."""
