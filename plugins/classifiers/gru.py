@@ -100,7 +100,8 @@ class GRUClassifier(TrialClassifier):
     def _prefix_proba(self, t, X, state):
         h = np.zeros(self.hidden) if state is None else state
         Hs = gru_steps((np.asarray(X, float) - self.mean_) / self.scale_, h, self.weights_)
-        logits = Hs @ self.head_["weight"].T + self.head_["bias"]
+        W, b = self.head_["weight"], self.head_["bias"]
+        logits = np.array([W @ h + b for h in Hs])  # row by row: a block and a streamed sample give the same bits
         logits -= logits.max(axis=1, keepdims=True)
         e = np.exp(logits)
         return e / e.sum(axis=1, keepdims=True), Hs[-1].copy()
