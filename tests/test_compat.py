@@ -184,13 +184,13 @@ def test_train_test_refuses_a_supervised_detector_without_failed_training_trials
     msg = str(err.value)
     assert "detector 'svm' is supervised" in msg and "feature 'skill_frame'" in msg, msg
     assert "protocol.train (success 3)" in msg and "protocol.train.failure" in msg and "tpem" in msg, msg
-    _check(["detector=svm", "protocol.train.success=3", "+protocol.train.failure=2", "protocol.test={success:1,failure:1}"])
+    _check(["detector=svm", "protocol.train.success=3", "protocol.train.failure=2", "protocol.test={success:1,failure:1}"])
 
 
 def test_train_test_refuses_a_one_class_detector_given_failed_training_trials(monkeypatch):
     _no_simulation(monkeypatch)
     with pytest.raises(ConfigError, match="detector 'tpem' is one-class"):
-        _check(["protocol.train.success=3", "+protocol.train.failure=2"])
+        _check(["protocol.train.success=3", "protocol.train.failure=2"])
 
 
 def test_tpem_paper_refuses_a_supervised_detector_without_failed_training_trials(monkeypatch):
