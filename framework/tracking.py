@@ -203,6 +203,18 @@ def close_stale_runs(client) -> list[tuple[Any, str]]:
     return out
 
 
+def open_store(uri: str | None, experiment: str):
+    """(mlflow, the experiment ``experiment``) on the store ``uri`` (else
+    ``MLFLOW_TRACKING_URI``, else MLflow's default), opened under ``store_lock``."""
+    mlflow = _mlflow()
+    uri = uri or os.environ.get("MLFLOW_TRACKING_URI")
+    if uri:
+        mlflow.set_tracking_uri(uri)
+    with store_lock(mlflow.get_tracking_uri()):
+        exp = mlflow.set_experiment(experiment)
+    return mlflow, exp
+
+
 @contextlib.contextmanager
 def tracked_run(config: dict, uri: str | None = None, experiment: str = "framework",
                 run_name: str | None = None, tags: dict | None = None, enabled: bool = True,
@@ -212,12 +224,7 @@ def tracked_run(config: dict, uri: str | None = None, experiment: str = "framewo
     if not enabled:
         yield Tracker(None)
         return
-    mlflow = _mlflow()
-    uri = uri or os.environ.get("MLFLOW_TRACKING_URI")
-    if uri:
-        mlflow.set_tracking_uri(uri)
-    with store_lock(mlflow.get_tracking_uri()):
-        exp = mlflow.set_experiment(experiment)
+    mlflow, exp = open_store(uri, experiment)
     client = mlflow.tracking.MlflowClient()
     try:
         stale = close_stale_runs(client)
@@ -302,12 +309,7 @@ class Sweep:
         parent run: tags ``failed_jobs`` (job numbers) and ``error`` and the description
         list each failed job with its ``label`` (default: its overrides) and reason; the
         parent ends FAILED."""
-        mlflow = _mlflow()
-        uri = uri or os.environ.get("MLFLOW_TRACKING_URI")
-        if uri:
-            mlflow.set_tracking_uri(uri)
-        with store_lock(mlflow.get_tracking_uri()):
-            exp = mlflow.set_experiment(experiment)
+        mlflow, exp = open_store(uri, experiment)
         parent = self.parent_run(mlflow, exp.experiment_id, name)
         client = mlflow.tracking.MlflowClient()
         tags = client.get_run(parent).data.tags

@@ -13,12 +13,12 @@ carries only the hidden state. Long recordings: resample them first (e.g.
 """
 from __future__ import annotations
 
-from contextlib import contextmanager
 
 import numpy as np
 
 from framework.params import integer_at_least, positive
 from plugins.classifiers.base import TrialClassifier
+from plugins.detectors.lstm_vae import one_thread
 
 
 def _sigmoid(v):
@@ -40,19 +40,6 @@ def gru_steps(X: np.ndarray, h: np.ndarray, w: dict) -> np.ndarray:
         h = (1.0 - z) * n + z * h
         out[i] = h
     return out
-
-
-@contextmanager
-def one_thread():
-    """Train on one torch thread: the fit then does not depend on the machine's cores."""
-    import torch
-
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(n)
 
 
 class GRUClassifier(TrialClassifier):

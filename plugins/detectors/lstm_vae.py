@@ -35,8 +35,9 @@ TORCH_RULES = {"hidden": integer_at_least(1), "latent": integer_at_least(1), "ep
 
 # -- training (torch) ---------------------------------------------------------------------
 @contextmanager
-def _one_thread():
-    """Train on one thread: results then do not depend on the machine's core count."""
+def one_thread():
+    """Train on one torch thread: results then do not depend on the machine's core count
+    (public: the torch-trained plugins share it)."""
     import torch
     n = torch.get_num_threads()
     torch.set_num_threads(1)
@@ -52,7 +53,7 @@ def train_torch(build, W: np.ndarray, epochs: int, batch_size: int, learning_rat
     The global torch random state is left as it was."""
     import torch
 
-    with torch.random.fork_rng(devices=[]), _one_thread():
+    with torch.random.fork_rng(devices=[]), one_thread():
         torch.manual_seed(seed)
         net = build()
         gen = torch.Generator().manual_seed(seed)
