@@ -130,9 +130,10 @@ def _train(build, X, y, Xv, yv, rates, epochs, batch_size, seed):
     epochs), so the last epoch's weights would report a collapse the schedule had passed
     through. Each rate after the first starts from the best weights so far (fresh
     momentum), and a rate whose loss turns non-finite stops at once: on the 597,000
-    training rows of the paper's data set the direction net diverged within its first
-    epoch at 0.1 and never came back (direction error 0.900, chance), with every later
-    rate continuing from the diverged weights."""
+    training rows of the paper's data set the direction net's loss turned non-finite in
+    its second epoch at 0.1. Without this guard every later rate went on from the
+    diverged weights (held-out direction error 0.900, chance); with it, 0.01 and 0.001
+    start from the best weights before the divergence and reach 0.015."""
     with _torch_state(seed) as torch:
         net = build()
         gen = torch.Generator().manual_seed(seed)
