@@ -8,6 +8,14 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 
 
+@pytest.fixture(autouse=True)
+def _no_inherited_tracking_uri(monkeypatch):
+    """Each test starts without MLFLOW_TRACKING_URI: ``mlflow.set_tracking_uri`` (an
+    earlier test's in-process run with its own store) also sets that variable, and every
+    later ``python -m framework`` subprocess would inherit it and log to that store."""
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+
+
 def run_cli(args, cwd, env=None, timeout=600):
     """Run ``python -m framework`` in ``cwd`` with its own MLflow store and cache."""
     full_env = dict(os.environ)

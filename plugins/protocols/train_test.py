@@ -38,7 +38,7 @@ class TrainTest(Protocol):
                    "test_robot": lambda v: None if v is None or isinstance(v, dict) else
                    "null or a mapping of robot parameters for the test trials"}
 
-    def __init__(self, train: dict = {"success": 20}, test: dict = {"success": 20, "failure": 20},  # noqa: B006
+    def __init__(self, train: dict = {"success": 20, "failure": 0}, test: dict = {"success": 20, "failure": 20},  # noqa: B006
                  test_robot: dict | None = None):
         # the defaults are never changed in place: the counts are copied where they are used
         self.train = train
