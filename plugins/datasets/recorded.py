@@ -392,18 +392,8 @@ class Recorded(Dataset):
             if root.is_file() or imp.is_ros2_bag(root):
                 return [(root.name, root)]
             found = []
-            for d, dirs, names in os.walk(root):
-                dp = Path(d)
-                keep = []
-                for x in sorted(dirs):
-                    if x.startswith("."):
-                        continue
-                    if imp.is_ros2_bag(dp / x):
-                        if match(x):
-                            found.append((_rel(dp / x, root), dp / x))
-                    else:
-                        keep.append(x)  # never walk into a ROS 2 bag's own files
-                dirs[:] = keep
+            for dp, bags, names in _walk(root):
+                found += [(_rel(dp / x, root), dp / x) for x in bags if match(x)]
                 found += [(_rel(dp / n, root), dp / n) for n in names if n.endswith(".bag") and match(n)]
             return sorted(found)
         if root.is_file():
@@ -639,6 +629,19 @@ class Recorded(Dataset):
 
 
 # ---------------------------------------------------------------------------------------
+def _walk(root: Path):
+    """``os.walk`` over ``root``, folders in sorted order, hidden folders skipped and
+    ROS 2 bag folders never entered: (folder, the ROS 2 bag folders in it, its file names)."""
+    for d, dirs, names in os.walk(root):
+        dp = Path(d)
+        bags, keep = [], []
+        for x in sorted(dirs):
+            if not x.startswith("."):
+                (bags if imp.is_ros2_bag(dp / x) else keep).append(x)
+        dirs[:] = keep
+        yield dp, bags, names
+
+
 def _rel(p: Path, root: Path) -> str:
     rel = p.relative_to(root).as_posix()
     return root.name if rel == "." else rel
@@ -737,17 +740,9 @@ def detect_layout(root: Path, manifest: Path | None = None, files: bool = False,
         return "rosbag", "one ROS 2 bag"
     texts: dict[Path, list[str]] = {}
     others: list[str] = []
-    for d, dirs, names in os.walk(root):
-        dp = Path(d)
-        keep = []
-        for x in sorted(dirs):
-            if x.startswith("."):
-                continue
-            if imp.is_ros2_bag(dp / x):
-                add("rosbag", _rel(dp / x, root))
-            else:
-                keep.append(x)
-        dirs[:] = keep
+    for dp, bags, names in _walk(root):
+        for x in bags:
+            add("rosbag", _rel(dp / x, root))
         for n in sorted(names):
             p = dp / n
             if n.startswith(".") or (manifest is not None and p.resolve() == manifest):
