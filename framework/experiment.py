@@ -22,6 +22,7 @@ from omegaconf import DictConfig, OmegaConf
 from framework import registry
 from framework.cache import TrialCache, TrialSpec, check_writable, trial_seed
 from framework.errors import ConfigError
+from framework.fits import FitCache
 from framework.params import integer_at_least
 from framework.trial import UNACHIEVED, is_success
 
@@ -120,6 +121,7 @@ class Context:
         self.workers = _integer("workers", cfg.get("workers", 1), 1)
         self.figures = bool(cfg.get("figures", True))
         self.cache = TrialCache(cfg.cache.dir, enabled=cfg.cache.enabled)
+        self.fits = FitCache(cfg.cache.dir, enabled=cfg.cache.enabled)
         self.tracker = None
         self.used: set[str] = set()
         self.trials_requested = 0  # trials asked of simulate_many so far
@@ -224,6 +226,33 @@ class Context:
         from framework.cache import parallel_map
 
         return parallel_map(fn, items, self.workers, desc, cost)
+
+    def fit_many(self, fits, desc: str = "fits", cost=None) -> list[tuple]:
+        """Fit every ``(detector, sequences, labels or None)`` of ``fits``: [(fitted
+        detector, fit CPU s, cached?)] in order. A fit made before on the same data by the
+        same detector code and parameters comes from the fit cache (framework.fits); the
+        others run in the run's ``workers`` processes (``map``; ``cost(fit)`` as there) and
+        are stored."""
+        from framework.fits import fit_key, fit_one
+
+        fits = list(fits)
+        keys = [fit_key(det, seqs, labels) for det, seqs, labels in fits] if self.fits.enabled else [None] * len(fits)
+        out: list = [None] * len(fits)
+        todo = []
+        for i, key in enumerate(keys):
+            hit = self.fits.get(key) if key is not None else None
+            if hit is not None:
+                out[i] = (hit[0], hit[1], True)
+                self.fits.hits += 1
+            else:
+                todo.append(i)
+        self.fits.misses += len(todo)
+        done = self.map(fit_one, [fits[i] for i in todo], desc, cost)
+        for i, (det, cpu) in zip(todo, done):
+            out[i] = (det, cpu, False)
+            if keys[i] is not None:
+                self.fits.put(keys[i], det, cpu)
+        return out
 
 
 def sim_config(task, robot, backend) -> dict:

@@ -31,7 +31,9 @@ What it does:
 Metrics: ``table4/<combination>/<norms|no_norms>/<detector>`` and ``.../mean`` (the
 combination with ``_`` for ``+``: ``F_V_T``),
 ``table5/<w0>_<w1>/<detector>``, ``types/<type>/<detector>``, ``best/mean_auc``,
-``fit_cpu_s/<detector>`` (summed over the fits), ``data/*``. Files:
+``fit_cpu_s/<detector>`` (summed over the fits, each as measured when it was made: a
+fit the fit cache holds, ``framework.fits``, keeps its CPU time), ``data/fits_cached``
+(fits taken from that cache), ``data/*``. Files:
 ``results/table4.csv``, ``results/table5.csv``, ``results/types.csv``,
 ``results/left_out.csv``, ``figures/roc.png``.
 
@@ -131,14 +133,6 @@ def mean_movement_auc(scores, labels, movements) -> tuple[float, dict]:
         if y.any() and (~y).any():
             per[int(m)] = float(roc_auc_score(y, scores[sel]))
     return (float(np.mean(list(per.values()))) if per else float("nan")), per
-
-
-def _fit(job):
-    """One detector fit (a worker process): (key, fitted detector, fit CPU s)."""
-    key, det, seqs = job
-    c0 = time.process_time()
-    det.fit(seqs)
-    return key, det, time.process_time() - c0
 
 
 class KittingPaper(Protocol):
@@ -261,8 +255,10 @@ class KittingPaper(Protocol):
             for d in self.detectors:
                 det = ctx.build("detector", d, **self.detector_params.get(d, {}))
                 jobs.append(((name, norms, d), det, train_x))
-        fitted = {key: (det, cpu) for key, det, cpu in
-                  ctx.map(_fit, jobs, desc="detectors", cost=lambda j: 3.0 if "lstm" in j[0][2] else 1.0)}
+        results = ctx.fit_many([(det, train_x, None) for _, det, train_x in jobs], desc="detectors",
+                               cost=lambda j: 3.0 if "lstm" in (j[0].plugin_name or "") else 1.0)
+        fitted = {key: (det, cpu) for (key, _, _), (det, cpu, _) in zip(jobs, results)}
+        metrics["data/fits_cached"] = float(sum(hit for _, _, hit in results))
         for d in self.detectors:
             metrics[f"fit_cpu_s/{d}"] = float(sum(cpu for (_, _, dd), (_, cpu) in fitted.items() if dd == d))
         scores = {key: [np.max(det.score(x).reshape(len(x.t), -1), axis=1) for x in feats[key[:2]]]
