@@ -23,6 +23,8 @@ class TrialResult:
     judged_failed: bool
     first_alarm: float | None
     onset: float | None
+    #: the trial's ``meta['name']`` (a recorded trial's path in its dataset; None when simulated)
+    name: str | None = None
 
     @property
     def success(self) -> bool:
@@ -48,7 +50,8 @@ def judge(detector: Detector, seqs: Sequence[FeatureSeq | FeatureVec]) -> list[T
         alarms = np.asarray(detector.alarm(s), bool)
         timed = isinstance(s, FeatureSeq)
         first = float(s.t[np.argmax(alarms)]) if alarms.any() and timed else None
-        out.append(TrialResult(s.label, s.meta.get("seed"), bool(alarms.any()), first, s.onset if timed else None))
+        out.append(TrialResult(s.label, s.meta.get("seed"), bool(alarms.any()), first, s.onset if timed else None,
+                               s.meta.get("name")))
     return out
 
 

@@ -55,9 +55,11 @@ class ReplayResult:
         return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)), "max_us": float(np.max(us))}
 
 
-def parse_args(argv: list[str]) -> tuple[dict[str, str], dict[str, Any]]:
-    """``key=value`` arguments (and the flag ``--trust``, ``opts['trust']``) -> (replay
-    options, dataset overrides)."""
+def parse_args(argv: list[str], keys: tuple[str, ...] = KEYS, usage: str = USAGE,
+               required: tuple[str, ...] = ("run_id", "trial")) -> tuple[dict[str, str], dict[str, Any]]:
+    """``key=value`` arguments (and the flag ``--trust``, ``opts['trust']``) -> (options,
+    dataset overrides); ``keys`` are the allowed option names, ``required`` those that
+    must be given (framework.view parses its own options with this too)."""
     import yaml
 
     opts: dict[str, str] = {}
@@ -68,19 +70,19 @@ def parse_args(argv: list[str]) -> tuple[dict[str, str], dict[str, Any]]:
             continue
         key, eq, value = arg.partition("=")
         if not eq or not key:
-            raise ConfigError(f"argument {arg!r} is not key=value; usage: {USAGE}")
+            raise ConfigError(f"argument {arg!r} is not key=value; usage: {usage}")
         if key.startswith("dataset."):
             try:
                 dataset[key[len("dataset."):]] = yaml.safe_load(value) if value != "" else None
             except yaml.YAMLError as exc:
                 raise ConfigError(f"{key}={value!r} is not a YAML value ({str(exc).splitlines()[0]})") from None
-        elif key in KEYS:
+        elif key in keys:
             opts[key] = value
         else:
-            raise ConfigError(f"unknown argument {key!r}; allowed: {', '.join(KEYS)}, dataset.<key>, --trust")
-    for needed in ("run_id", "trial"):
+            raise ConfigError(f"unknown argument {key!r}; allowed: {', '.join(keys)}, dataset.<key>, --trust")
+    for needed in required:
         if not opts.get(needed):
-            raise ConfigError(f"{needed}=... is required; usage: {USAGE}")
+            raise ConfigError(f"{needed}=... is required; usage: {usage}")
     return opts, dataset
 
 
