@@ -339,7 +339,7 @@ def write_rrd(data: dict, path: Path) -> Path:
         import rerun as rr
     except ImportError:
         raise ConfigError("out=*.rrd needs rerun-sdk: pip install 'framework[viewer]' (or write out=<file>.html)") from None
-    rec = rr.RecordingStream("framework.view")
+    rec = rr.RecordingStream("framework-view")
     rec.save(str(path))
 
     def series(entity: str, t, values) -> None:
@@ -430,7 +430,8 @@ def make_view(opts: dict, overrides: dict) -> tuple[Path, dict]:
     if log:
         import mlflow
 
-        mlflow.tracking.MlflowClient().log_artifact(run_id, str(out), artifact_path="views")
+        client = mlflow.tracking.MlflowClient(tracking_uri=uri) if uri else mlflow.tracking.MlflowClient()
+        client.log_artifact(run_id, str(out), artifact_path="views")
     return out, data
 
 
