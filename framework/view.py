@@ -72,7 +72,7 @@ def signal_units(name: str, width: int) -> list[str]:
         return (["N"] * 3 + ["N·m"] * 3)[:width] + [""] * max(0, width - 6)
     if name.startswith("tactile_"):
         return ["Pa"] * width
-    if name.startswith("push_"):
+    if name.startswith(("push_", "force_")):
         return ["N"] * width
     return [""] * width
 
@@ -198,9 +198,11 @@ def resolve_trial(arg: str, run_id: str, uri: str | None, cfg: dict, overrides: 
             return simulate(cfg, row["label"], int(row["seed"]), "test"), f"test{i}"
         name = row.get("name")
         root = (cfg.get("dataset") or {}).get("path")
-        if not name or not root:
-            raise ConfigError(f"run {run_id}'s results/trials.csv names no trial files (a run from before trial "
-                              "names were logged); give trial=<file>")
+        if not name:
+            raise ConfigError(f"test trial {i} of run {run_id} has no name in its results/trials.csv (the dataset "
+                              "names none, or the run is older than trial names): give trial=<file>")
+        if not root:
+            raise ConfigError(f"run {run_id}'s dataset has no path to read trial {name!r} from: give trial=<file>")
         return replay.load_trial(str(Path(root) / name), cfg.get("dataset"), overrides), f"test{i}"
     m = _SPEC.match(arg)
     if m and not Path(arg).exists():
@@ -256,7 +258,7 @@ def view_data(trial: Trial, feature, detector, robot=None, points: int = POINTS,
         "thinned": {"signals": step},
         "signals": [],
         "detector": {"name": detector.plugin_name or type(detector).__name__,
-                     "params": replay_params(detector), "threshold": float(detector.threshold),
+                     "params": _params(detector), "threshold": float(detector.threshold),
                      "persistence": int(detector.persistence)},
         "feature": {"name": feature.plugin_name or type(feature).__name__, "columns": list(x.columns)},
     }
@@ -271,10 +273,10 @@ def view_data(trial: Trial, feature, detector, robot=None, points: int = POINTS,
             fstep = _stride(n, FRAMES)
             names, pos = link_positions(robot, np.asarray(trial["q"], float)[::fstep])
             data["motion"]["links"] = {"names": names, "t": _num(ts[::fstep]), "positions": np.round(pos, 6).tolist()}
-    scores = np.asarray(detector.score(x), float)
-    channels = detector.channel_names() or [f"score[{c}]" for c in range(scores.shape[-1])]
-    channels += [f"score[{c}]" for c in range(len(channels), scores.shape[-1])]
+    channels = list(detector.channel_names())
     if timed:
+        scores = np.asarray(detector.score(x), float)
+        channels += [f"score[{c}]" for c in range(len(channels), scores.shape[-1])]
         alarms = np.asarray(detector.alarm(x), bool)
         tx = np.asarray(x.t, float)
         fst = _stride(len(tx), points)
@@ -292,16 +294,16 @@ def view_data(trial: Trial, feature, detector, robot=None, points: int = POINTS,
                 "name": channels[c], "mean": _num(mu[::fst, c]), "lower": _num((mu - k * sig)[::fst, c]),
                 "upper": _num((mu + k * sig)[::fst, c]), "value": _num(np.asarray(x.values, float)[::fst, col])}
                 for c, col in enumerate(cols)]}
-    else:  # one vector per trial: one score per channel, no time
+    else:  # one vector per trial (the door detectors): its verdict, no time axis
         alarmed = bool(np.asarray(detector.alarm(x), bool).any())
-        data["scores"] = {"channels": channels, "per_trial": _num(scores)}
+        data["scores"] = None
         data["alarms"], data["first_alarm"] = [], None
         data["judged_failed_per_trial"] = alarmed
     data["judged_failed"] = bool(data["alarms"]) or bool(data.get("judged_failed_per_trial"))
     return data
 
 
-def replay_params(detector) -> dict:
+def _params(detector) -> dict:
     """The detector's hyper-parameters, JSON-safe."""
     try:
         params = detector.get_params()
@@ -338,7 +340,8 @@ def write_rrd(data: dict, path: Path) -> Path:
     try:
         import rerun as rr
     except ImportError:
-        raise ConfigError("out=*.rrd needs rerun-sdk: pip install 'framework[viewer]' (or write out=<file>.html)") from None
+        raise ConfigError("out=*.rrd needs rerun-sdk: pip install 'framework[viewer]' "
+                          "(or write out=<file>.html)") from None
     rec = rr.RecordingStream("framework-view")
     rec.save(str(path))
 
@@ -578,7 +581,7 @@ for (const s of D.signals) {
   const units = [...new Set(s.units.filter(u => u))];
   addPanel("signal " + s.name, units.join(", "), ts, s.values.map((y, j) => ({name: s.columns[j] + (s.units[j] ? " " + s.units[j] : ""), y, color: COL[j % COL.length]})));
 }
-if (D.scores && D.scores.per_trial) $("notes").textContent += "; one score per trial: " + D.scores.channels.map((n, c) => n + " " + fmt(D.scores.per_trial[c])).join(", ");
+if (!D.scores) $("notes").textContent += "; the feature gives one vector per trial: a verdict, no scores over time";
 
 // the 3D view: orthographic, turned by yaw and pitch about the path's centre
 const W = $("world"), M = D.motion;
