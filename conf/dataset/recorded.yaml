@@ -11,7 +11,14 @@ default_label: null     # label of trials nothing else labels; null: such trials
 time_column: null       # name (or position, folder layout) of the time column, or [secs, nsecs] (whole seconds and nanoseconds); null: t, time or timestamp, else the first column
 time_unit: null         # s | ms | us | ns of time columns and phase files; null: the format's convention (franka ms, others s)
 time_format: null       # date-time strings in the time column: ISO8601 or a strftime format, e.g. '%Y-%m-%d %H:%M:%S.%f'; null: numbers
-columns: null           # table layout: signal -> list of column names; null: group name[i], name_i, name.i columns by name
+columns: null           # table layout: signal -> list of column names, or one glob over the names ('motor_torque_*': the matches in file order); null: group name[i], name_i, name.i columns by name
+trial_column: null      # table layout: the column naming each row's execution (one table, many trials: one trial per id, each on its own time base, named file#id); null: a file is one trial
+label_column: null      # table layout: a column constant per trial giving its label (through label_values); a trial where it changes is skipped and reported
+label_values: null      # value -> label for label_column, e.g. {false: success, true: failure} (or [[value, label], ...]); null: string values are the labels
+kind_column: null       # table layout: a column constant per trial naming the failure kind: a failed trial's label (through kind_values) for identify; its value is kept in meta
+kind_values: null       # value -> label for kind_column, e.g. {1: collision, 2: jammed}; null: a string kind is the label, a number <kind_column>_<value>
+phase_column: null      # table layout: a per-sample column whose changes of value start the phases (meta.phases, for align=phases)
+meta_columns: null      # table layout: list of columns constant per trial kept in meta (e.g. [setting]); a trial where one changes is skipped and reported
 files: null             # folder layout: file-name glob -> {signal, columns (positions, 0 = time, or header names), units, optional} or a list of them
 phases_file: null       # folder layout: glob of the per-trial file of phase start times (one a line; `t`, `name t` or `t name`) -> meta.phases; a missing, empty or bad one keeps the trial (meta.phases_missing), left out only by a detector that needs phases
 units: null             # signal -> unit of the recorded values (mm, deg, Nmm, mA, ... or a factor; a list gives one per component)

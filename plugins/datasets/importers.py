@@ -9,6 +9,7 @@ Trials.
 """
 from __future__ import annotations
 
+import fnmatch
 import json
 import math
 import re
@@ -47,6 +48,25 @@ class Record:
     meta: dict[str, Any] = field(default_factory=dict)
     suffix: str = ""
     label: str | None = None  # a label the format itself carries (UCI class)
+    #: cells constant over the trial's rows of a table holding many trials (label, failure
+    #: kind and meta columns): column name -> the value (a plain Python value)
+    constants: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class BadPart:
+    """One trial of a file holding many (``suffix`` as in Record) that cannot be read, while
+    the file's other trials can."""
+
+    suffix: str
+    reason: str
+
+
+@dataclass
+class Note:
+    """Something the load summary should say about a file that is not an error."""
+
+    text: str
 
 
 # ---------------------------------------------------------------------------------------
@@ -466,14 +486,421 @@ def read_table(path: Path, time_column, columns: dict | None, time_unit: str,
     ns, tcols = stamps_of(cells_of, names, time_column, time_unit, time_format, lines)
     if ns is None and lines is None and df[tcols[0]].dtype.kind == "M":  # a Parquet datetime column
         ns = df[tcols[0]].to_numpy(dtype="datetime64[ns]").astype(np.int64)
-    mapping = {k: list(v) for k, v in columns.items()} if columns else group_columns(names, exclude=tcols)
-    for sig, cols in mapping.items():
-        missing = [c for c in cols if c not in names]
-        if missing:
-            raise BadFile(f"has no column {', '.join(map(repr, missing))} for signal {sig!r} (columns: {', '.join(names)})")
+    mapping = resolve_columns(columns, names, exclude=tcols)
     t = on_clock([ns])[0][0] if ns is not None else to_seconds(get(tcols)[:, 0], time_unit)
     rate = check_time(t, rate_tolerance, lines=lines)
     return Record(t, {sig: get(cols) for sig, cols in mapping.items()}, {"rate": rate})
+
+
+def column_list(names: Sequence[str], most: int = 40) -> str:
+    """A table's column names for a one-line message: all of them, or the first ``most``
+    and how many there are."""
+    names = [str(n) for n in names]
+    if len(names) <= most:
+        return ", ".join(names)
+    return f"{', '.join(names[:most])}, ... ({len(names)} columns)"
+
+
+def resolve_columns(columns: dict | None, names: Sequence[str], exclude: Sequence[str] = ()) -> dict[str, list[str]]:
+    """Signal -> its column names: ``columns`` maps a signal to a list of names or to one
+    glob over the names (``"motor_torque_*"``: the matching columns in the file's order,
+    ``exclude`` left out); without ``columns`` columns are grouped by name
+    (``group_columns``). A name or glob the table lacks is a BadFile naming what it has."""
+    if not columns:
+        return group_columns(names, exclude=exclude)
+    out = {}
+    for sig, spec in columns.items():
+        if isinstance(spec, str):
+            cols = [n for n in names if fnmatch.fnmatchcase(n, spec) and n not in exclude]
+            if not cols:
+                raise BadFile(f"has no column matching {spec!r} for signal {sig!r} (columns: {column_list(names)})")
+        else:
+            cols = list(spec)
+            missing = [c for c in cols if c not in names]
+            if missing:
+                raise BadFile(f"has no column {', '.join(map(repr, missing))} for signal {sig!r} "
+                              f"(columns: {column_list(names)})")
+        out[sig] = cols
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# One table holding many trials (a trial-id column), streamed in batches
+# ---------------------------------------------------------------------------------------
+@dataclass
+class TableSplit:
+    """What a table holding many trials names: ``trial`` the column whose value is the
+    execution's id (None: the whole file is one trial), ``constant`` the columns that
+    must be constant over a trial's rows, each with the setting that named it
+    (``{"anomaly": "label_column"}``; their values go to ``Record.constants``), and
+    ``phase`` the column whose changes of value start the phases (``meta['phases']``).
+    ``batch_rows`` rows are read at a time."""
+
+    trial: str | None = None
+    constant: dict[str, str] = field(default_factory=dict)
+    phase: str | None = None
+    batch_rows: int = 65536
+
+    def special(self) -> list[str]:
+        """The columns this split reads besides time and signals."""
+        out = ([self.trial] if self.trial else []) + list(self.constant) + ([self.phase] if self.phase else [])
+        return list(dict.fromkeys(out))
+
+
+def value_key(v: Any) -> str:
+    """A cell's value as the text that value maps (``label_values``) and trial ids compare:
+    booleans ``true``/``false`` (also from the strings True/FALSE), integral numbers
+    without a fraction (``3`` for 3.0), other numbers by repr, strings stripped; an
+    empty cell (None, NaN) is ``""``."""
+    if v is None:
+        return ""
+    if isinstance(v, (bool, np.bool_)):
+        return "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        f = float(v)
+        if math.isnan(f):
+            return ""
+        return str(int(f)) if f.is_integer() else repr(f)
+    s = str(v).strip()
+    return s.lower() if s.lower() in ("true", "false") else s
+
+
+def _keys(s) -> np.ndarray:
+    """``value_key`` of every cell of a pandas Series, vectorised where the type allows."""
+    kind = s.dtype.kind
+    if kind in "iu":
+        return s.to_numpy().astype(str).astype(object)
+    if kind == "b":
+        return np.where(s.to_numpy(), "true", "false").astype(object)
+    if kind == "f":
+        v = s.to_numpy(dtype=float)
+        out = np.array([value_key(x) for x in v], dtype=object) if not np.all(np.isfinite(v)) else None
+        if out is None:
+            integral = (v == np.round(v)) & (np.abs(v) < 2.0**53)
+            out = np.where(integral, np.where(integral, v, 0).astype(np.int64).astype(str), v.astype(str)).astype(object)
+        return out
+    return np.array([value_key(x) for x in s.to_numpy(dtype=object)], dtype=object)
+
+
+def _plain(v: Any) -> Any:
+    """A cell as a JSON-safe Python value (numpy scalars unwrapped, NaN None, stamps ISO)."""
+    if isinstance(v, np.generic):
+        v = v.item()
+    if isinstance(v, float) and math.isnan(v):
+        return None
+    if hasattr(v, "isoformat"):
+        return v.isoformat()
+    return v
+
+
+def _csv_layout(path: Path) -> tuple[list[str], str, int]:
+    """(column names, delimiter for pandas, lines before the header) of a CSV table, as
+    ``read_text`` splits its header line (comma, semicolon, else whitespace)."""
+    try:
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            skip = 0
+            for line in fh:
+                s = line.strip()
+                if s and not s.startswith(("#", "%")):
+                    break
+                skip += 1
+            else:
+                raise BadFile("empty file")
+    except OSError as exc:
+        raise BadFile(f"cannot be read ({exc.strerror or exc})") from exc
+    sep = "," if "," in s else ";" if ";" in s else r"\s+"
+    fields = s.split(sep) if sep != r"\s+" else s.split()
+    return [f.strip().strip('"') for f in fields], sep, skip
+
+
+def table_columns(path: Path) -> list[str]:
+    """The column names of a Parquet or CSV table, read from its schema or header line
+    only (no rows)."""
+    path = Path(path)
+    if path.suffix.lower() in (".parquet", ".pq"):
+        import pyarrow.parquet as pq
+
+        try:
+            return [str(n) for n in pq.read_schema(path).names if not str(n).startswith("__index_level_")]
+        except Exception as exc:  # pyarrow raises several unrelated types for broken files
+            raise BadFile(f"not a readable Parquet file ({type(exc).__name__}: {str(exc).splitlines()[0][:120]})") from exc
+    return _csv_layout(path)[0]
+
+
+def table_batches(path: Path, columns: Sequence[str], batch_rows: int, text: Sequence[str] = ()):
+    """The rows of a Parquet or CSV table as pandas frames of ``batch_rows`` rows (the
+    last one shorter), only ``columns`` read; Parquet by its row groups
+    (``ParquetFile.iter_batches``), CSV in chunks; ``text`` columns of a CSV are kept as
+    strings. A file that breaks part way is a BadFile naming the row."""
+    import pandas as pd
+
+    path = Path(path)
+    wanted = set(columns)
+    if path.suffix.lower() in (".parquet", ".pq"):
+        import pyarrow.parquet as pq
+
+        try:
+            pf = pq.ParquetFile(path)
+            batches = pf.iter_batches(batch_size=batch_rows, columns=list(columns))
+        except Exception as exc:
+            raise BadFile(f"not a readable Parquet file ({type(exc).__name__}: {str(exc).splitlines()[0][:120]})") from exc
+        convert = lambda b: b.to_pandas()  # noqa: E731
+    else:
+        names, sep, skip = _csv_layout(path)
+        strip = {n.strip().strip('"'): n for n in names}
+        batches = pd.read_csv(path, sep=sep, skiprows=skip, usecols=lambda c: c.strip().strip('"') in wanted,
+                              dtype={strip.get(c, c): str for c in text}, chunksize=batch_rows,
+                              skipinitialspace=True, engine="c")
+
+        def convert(df):
+            df.columns = [str(c).strip().strip('"') for c in df.columns]
+            return df
+    done = 0
+    while True:
+        try:
+            b = next(batches)
+        except StopIteration:
+            return
+        except Exception as exc:  # pandas' ParserError, pyarrow's ArrowInvalid, ...
+            raise BadFile(f"cannot be read after row {done} ({type(exc).__name__}: "
+                          f"{str(exc).strip().splitlines()[0][:160]})") from exc
+        df = convert(b)
+        done += len(df)
+        yield df
+
+
+def _numbers(s) -> tuple[np.ndarray, np.ndarray | None]:
+    """(float values, None or a per-row 'unreadable' mask) of one column of a batch."""
+    import pandas as pd
+
+    if s.dtype.kind in "biuf":
+        v = s.to_numpy(dtype=float, na_value=np.nan)
+    else:
+        v = pd.to_numeric(s, errors="coerce").to_numpy(dtype=float, na_value=np.nan)
+    bad = ~np.isfinite(v)
+    return v, (bad if bad.any() else None)
+
+
+def _describe_cell(s, i: int, row: int) -> str:
+    c = s.iloc[i]
+    if c is None or (isinstance(c, float) and math.isnan(c)) or c == "":
+        return f"an empty cell at row {row}, column {s.name!r}"
+    try:
+        float(c)
+    except (TypeError, ValueError):
+        return f"non-numeric cell {c!r} at row {row}, column {s.name!r}"
+    return f"non-finite value {c!r} at row {row}, column {s.name!r}"
+
+
+class _Open:
+    """The rows read so far of one trial of a table holding many trials."""
+
+    __slots__ = ("key", "id", "first_row", "last_row", "t", "v", "n", "first", "phases", "last_phase", "seen_phases",
+                 "error")
+
+    def __init__(self, key: str, ident: Any, row: int):
+        self.key, self.id, self.first_row, self.last_row = key, ident, row, row
+        self.t, self.v, self.n = [], [], 0
+        self.first: dict[str, tuple[str, Any, int]] = {}  # column -> (key, value, row)
+        self.phases: list[list] = []  # [name, index of the trial's sample that starts it]
+        self.last_phase, self.seen_phases = None, {}
+        self.error: str | None = None
+
+
+def _trial_extent(path: Path, trial: str, batch_rows: int) -> tuple[dict[str, int], dict[str, int]]:
+    """A first pass over the trial-id column only: (id -> its last row, id -> how many
+    separate runs of rows it has)."""
+    last: dict[str, int] = {}
+    runs: dict[str, int] = {}
+    prev, r0 = None, 0
+    for df in table_batches(path, [trial], batch_rows, text=[trial]):
+        keys = _keys(df[trial])
+        n = len(keys)
+        if n == 0:
+            continue
+        starts = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
+        ends = np.r_[starts[1:], n]
+        for a, b in zip(starts, ends):
+            k = keys[a]
+            if not (a == 0 and k == prev):
+                runs[k] = runs.get(k, 0) + 1
+            last[k] = r0 + int(b) - 1
+        prev, r0 = keys[-1], r0 + n
+    return last, runs
+
+
+def read_table_trials(path: Path, time_column, columns: dict | None, time_unit: str, rate_tolerance: float | None,
+                      time_format: str | None, split: TableSplit):
+    """The trials of one Parquet or CSV table, streamed: yields a Record per trial (its
+    ``suffix`` ``#<id>``; ``constants`` the cells of ``split.constant``; its phases from
+    ``split.phase``), a BadPart per trial that cannot be read (a cell that is not a
+    finite number in a signal or time column, a constant column that changes within the
+    trial, time stamps that go backwards within it) and Notes.
+
+    With ``split.trial`` a first pass reads the trial-id column alone and finds each
+    id's last row; the second reads ``batch_rows`` rows at a time (only the columns in
+    use) and yields every trial as soon as its last row has been read, so a table whose
+    trials are contiguous holds one trial and one batch at a time. The rows of an id
+    that reappears after others join its trial, which is held until its last row (and a
+    Note says so). Rows with an empty id belong to no trial (a BadPart)."""
+    path = Path(path)
+    names = table_columns(path)
+    special = split.special()
+    missing = [c for c in special if c not in names]
+    if missing:
+        raise BadFile(f"has no column {', '.join(map(repr, missing))} (columns: {column_list(names)})")
+    tcols = [_time_name(names, c) for c in time_column] if is_time_pair(time_column) else [_time_name(names, time_column)]
+    mapping = resolve_columns(columns, names, exclude=tcols + special)
+    sig_cols = [c for cols in mapping.values() for c in cols]
+    clash = sorted(set(sig_cols) & set(special))
+    if clash:
+        raise BadFile(f"column {', '.join(map(repr, clash))} is both a signal component and "
+                      f"{', '.join(split.constant.get(c, 'the trial or phase column') for c in clash)}")
+    read_cols = list(dict.fromkeys(tcols + special + sig_cols))
+    text_cols = [c for c in special if c == split.trial]
+    last, runs = _trial_extent(path, split.trial, split.batch_rows) if split.trial else ({}, {})
+    scattered = [k for k, n in runs.items() if n > 1]
+    if scattered:
+        eg = ", ".join(f"{k} ({runs[k]} runs)" for k in scattered[:5])
+        yield Note(f"the rows of {len(scattered)} trial id(s) in column {split.trial!r} are not contiguous (e.g. "
+                   f"{eg}): their rows were joined, each trial held in memory until its last row")
+    widths = [len(mapping[s]) for s in mapping]
+    open_: dict[str, _Open] = {}
+    empty_ids, first_empty = 0, None
+    datetime_time = None
+    r0 = 0
+
+    def finish(st: _Open):
+        if st.error is not None:
+            return BadPart(f"#{st.key}", st.error)
+        if st.n == 0:
+            return BadPart(f"#{st.key}", "no rows")
+        t = np.concatenate(st.t)
+        t = on_clock([t])[0][0] if t.dtype.kind == "i" else to_seconds(t, time_unit)
+        try:
+            rate = check_time(t, rate_tolerance)
+        except BadFile as exc:
+            # the sample counts from the trial's first row; say the file's row
+            return BadPart(f"#{st.key}", f"{exc.reason} (the trial starts at row {st.first_row})")
+        v = np.concatenate(st.v)  # a copy: the batches the rows came from are freed
+        signals, j = {}, 0
+        for sig, w in zip(mapping, widths):
+            signals[sig] = v[:, j:j + w] if len(mapping) == 1 else np.ascontiguousarray(v[:, j:j + w])
+            j += w
+        meta: dict[str, Any] = {"rate": rate, "rows": [st.first_row, st.last_row]}
+        if split.trial:
+            ident = _plain(st.id)  # a CSV's ids are read as text: 17 stays 17, run_a stays run_a
+            meta["trial_id"] = int(ident) if isinstance(ident, str) and re.fullmatch(r"[+-]?\d+", ident.strip()) else ident
+        if split.phase:
+            meta["phases"] = [[name, float(t[i])] for name, i in st.phases]
+        rec = Record(t, signals, meta, suffix=f"#{st.key}" if split.trial else "")
+        rec.constants = {c: _plain(first[1]) for c, first in st.first.items()}
+        return rec
+
+    for df in table_batches(path, read_cols, split.batch_rows, text=text_cols):
+        n = len(df)
+        if n == 0:
+            continue
+        rows = r0 + 1 + np.arange(n)  # 1-based data rows of the file
+        # time: float in time_unit, or int64 nanoseconds (stamp pairs, date-time strings)
+        try:
+            if datetime_time is None:
+                datetime_time = len(tcols) == 1 and time_format is None and df[tcols[0]].dtype.kind == "M"
+            if datetime_time:
+                tv, tbad = df[tcols[0]].to_numpy(dtype="datetime64[ns]").astype(np.int64), df[tcols[0]].isna().to_numpy()
+                tbad = tbad if tbad.any() else None
+            else:
+                ns, _ = stamps_of(lambda c: df[c].astype(str).tolist(), names, time_column, time_unit, time_format,
+                                  rows.tolist())
+                if ns is not None:
+                    tv, tbad = ns, None
+                else:
+                    tv, tbad = _numbers(df[tcols[0]])
+        except BadFile as exc:
+            raise BadFile(f"{exc.reason} (rows are counted from the first data row)") from None
+        vals = np.empty((n, len(sig_cols)))
+        bad = np.zeros(n, bool) if tbad is None else tbad.copy()
+        for k, c in enumerate(sig_cols):
+            vals[:, k], b = _numbers(df[c])
+            if b is not None:
+                bad |= b
+        ckeys = {c: _keys(df[c]) for c in split.constant}
+        pkeys = _keys(df[split.phase]) if split.phase else None
+        if split.trial:
+            ids = _keys(df[split.trial])
+            raw_ids = df[split.trial].to_numpy(dtype=object)
+            starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
+        else:
+            ids, raw_ids, starts = None, None, np.array([0])
+        ends = np.r_[starts[1:], n]
+        for a, b in zip(starts.tolist(), ends.tolist()):
+            key = ids[a] if ids is not None else ""
+            if ids is not None and key == "":
+                empty_ids += b - a
+                first_empty = first_empty or int(rows[a])
+                continue
+            st = open_.get(key)
+            if st is None:
+                st = open_[key] = _Open(key, raw_ids[a] if raw_ids is not None else None, int(rows[a]))
+            if st.error is None:
+                seg_bad = bad[a:b]
+                if seg_bad.any():
+                    i = a + int(np.argmax(seg_bad))
+                    if tbad is not None and tbad[i]:
+                        st.error = _describe_cell(df[tcols[0]], i, int(rows[i]))
+                    else:
+                        col = next(c for c in sig_cols if not np.isfinite(vals[i, sig_cols.index(c)]))
+                        st.error = _describe_cell(df[col], i, int(rows[i]))
+            if st.error is None:
+                for c, keys in ckeys.items():
+                    seg = keys[a:b]
+                    if c not in st.first:
+                        st.first[c] = (seg[0], df[c].iloc[a], int(rows[a]))
+                    k0, v0, row0 = st.first[c]
+                    diff = seg != k0
+                    if diff.any():
+                        i = a + int(np.argmax(diff))
+                        st.error = (f"column {c!r} (dataset.{split.constant[c]}) is not constant within the trial "
+                                    f"({_plain(v0)!r} at row {row0}, {_plain(df[c].iloc[i])!r} at row {int(rows[i])})")
+                        break
+            if st.error is not None:
+                st.t, st.v = [], []  # a trial that will be skipped keeps no data
+            else:
+                if pkeys is not None:
+                    seg = pkeys[a:b]
+                    change = np.flatnonzero(np.r_[seg[0] != st.last_phase, seg[1:] != seg[:-1]])
+                    for i in change.tolist():
+                        name = seg[i]
+                        count = st.seen_phases[name] = st.seen_phases.get(name, 0) + 1
+                        st.phases.append([name if count == 1 else f"{name}#{count}", st.n + i])
+                    st.last_phase = seg[-1]
+                st.t.append(tv[a:b])
+                st.v.append(vals[a:b])
+                st.n += b - a
+            st.last_row = int(rows[b - 1])
+            if ids is not None and last.get(key) == r0 + b - 1:
+                yield finish(open_.pop(key))
+        r0 += n
+    if r0 == 0:
+        raise BadFile("empty file (no rows)")
+    for key in list(open_):
+        yield finish(open_.pop(key))
+    if empty_ids:
+        yield BadPart("", f"{empty_ids} row(s) with an empty {split.trial!r} cell (first at row {first_empty}) belong "
+                          "to no trial and were left out")
+
+
+def iter_table(path: Path, time_column, columns: dict | None, time_unit: str, rate_tolerance: float | None,
+               time_format: str | None = None, split: TableSplit | None = None):
+    """The trials of one table file: ``read_table``'s one Record where the file is one
+    trial and no column names labels, kinds, meta or phases (``split`` None), else
+    ``read_table_trials``' stream."""
+    if split is None:
+        yield read_table(path, time_column, columns, time_unit, rate_tolerance, time_format)
+        return
+    yield from read_table_trials(path, time_column, columns, time_unit, rate_tolerance, time_format, split)
 
 
 # ---------------------------------------------------------------------------------------

@@ -39,7 +39,7 @@ import numpy as np
 from framework.errors import ConfigError, CorruptFileError
 from framework.interfaces import Dataset
 from framework.params import one_of, optional, positive
-from framework.trial import Trial
+from framework.trial import Trial, is_success
 from plugins.datasets import importers as imp
 from plugins.datasets.importers import BadFile
 
@@ -59,6 +59,8 @@ DEFAULT_PATTERNS = {
 UCI_PERIOD = 0.021  # s; 15 samples over the 315 ms observation window of the UCI description
 FILE_KEYS = ("signal", "columns", "units", "optional")
 MANIFEST_FIELDS = ("trial", "label", "onset", "split", "start", "stop")
+#: table layout: the settings that name one column each (meta_columns names several)
+TABLE_COLUMN_KEYS = ("trial_column", "label_column", "kind_column", "phase_column")
 
 
 @dataclass
@@ -114,7 +116,10 @@ class Recorded(Dataset):
                  time_format: str | None = None, columns: dict | None = None,
                  files: dict | None = None, phases_file: str | None = None, units: dict | None = None,
                  topics: dict | None = None, stamp: str = "header", period: float | None = None,
-                 rate_tolerance: float | None = 0.25, strict: bool = False):
+                 rate_tolerance: float | None = 0.25, strict: bool = False,
+                 trial_column: str | None = None, label_column: str | None = None, label_values: dict | None = None,
+                 kind_column: str | None = None, kind_values: dict | None = None, phase_column: str | None = None,
+                 meta_columns: list[str] | None = None):
         self._store_params(locals())
 
     # -- configuration checks -------------------------------------------------------------
@@ -158,8 +163,11 @@ class Recorded(Dataset):
                 raise ConfigError(f"{w}: {name}={v!r} is invalid; allowed: a non-empty string or null")
         self._label_patterns()
         if self.columns is not None:
-            if not isinstance(self.columns, dict) or not all(_string_list(v) and v for v in self.columns.values()):
-                raise ConfigError(f"{w}: columns must map signal names to lists of column names, got {self.columns!r}")
+            if not isinstance(self.columns, dict) or not all(
+                    (_string_list(v) and v) or (isinstance(v, str) and v) for v in self.columns.values()):
+                raise ConfigError(f"{w}: columns must map signal names to lists of column names or to one glob "
+                                  f"over the names (e.g. {{tau: 'motor_torque_*'}}), got {self.columns!r}")
+        self._check_column_settings()
         if self.units is not None:
             if not isinstance(self.units, dict):
                 raise ConfigError(f"{w}: units must map signal names to units, got {self.units!r}")
@@ -207,6 +215,138 @@ class Recorded(Dataset):
                 raise ConfigError(f"{self._where}: label_map[{pattern!r}]={label!r} is invalid; allowed: a label")
             out.append((rx, label))
         return out
+
+    # -- a table holding many trials: trial, label, kind, phase and meta columns ---------
+    def _column_settings(self) -> dict[str, str]:
+        """setting -> column of the table-layout options that name columns (set ones only)."""
+        out = {k: getattr(self, k) for k in TABLE_COLUMN_KEYS if getattr(self, k) is not None}
+        for c in self.meta_columns or []:
+            out.setdefault(f"meta_columns[{c!r}]", c)
+        return out
+
+    def _check_column_settings(self) -> None:
+        w = self._where
+        for name in TABLE_COLUMN_KEYS:
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, str) and v):
+                raise ConfigError(f"{w}: {name}={v!r} is invalid; allowed: a column name or null")
+        mc = self.meta_columns
+        if mc is not None and not _string_list(mc):
+            raise ConfigError(f"{w}: meta_columns={mc!r} is invalid; allowed: a list of column names or null")
+        for name, column in (("label_values", "label_column"), ("kind_values", "kind_column")):
+            if getattr(self, name) is not None and getattr(self, column) is None:
+                raise ConfigError(f"{w}: {name} maps the values of {column}, which is not set; set "
+                                  f"dataset.{column} or leave {name} null")
+            self._value_map(name)
+        named = self._column_settings()
+        seen: dict[str, str] = {}
+        for setting, col in named.items():
+            if col in seen:
+                raise ConfigError(f"{w}: column {col!r} is named by both {seen[col]} and {setting}; allowed: one role "
+                                  "per column")
+            seen[col] = setting
+        if named and self.format not in ("auto", "table"):
+            raise ConfigError(f"{w}: {', '.join(named)} apply to the table layout only, not format {self.format}; "
+                              "allowed: format table or auto")
+
+    def _value_map(self, name: str) -> dict[str, str] | None:
+        """``label_values`` / ``kind_values`` as value key -> label (``imp.value_key``:
+        booleans true/false, integral numbers without a fraction): a mapping, or a list of
+        [value, label] pairs (Hydra's command line)."""
+        m = getattr(self, name)
+        if m is None:
+            return None
+        if isinstance(m, dict):
+            pairs = list(m.items())
+        elif isinstance(m, (list, tuple)) and all(isinstance(p, (list, tuple)) and len(p) == 2 for p in m):
+            pairs = [tuple(p) for p in m]
+        else:
+            raise ConfigError(f"{self._where}: {name} must map column values to labels (e.g. {{false: success, true: "
+                              f"failure}}, or a list of [value, label] pairs), got {m!r}")
+        out = {}
+        for value, label in pairs:
+            if not isinstance(label, str) or not label:
+                raise ConfigError(f"{self._where}: {name}[{value!r}]={label!r} is invalid; allowed: a label")
+            out[imp.value_key(value)] = label
+        return out
+
+    def _split(self) -> imp.TableSplit | None:
+        """What the table reader needs to split a table into trials and read the label,
+        kind, meta and phase columns; None where no such column is named."""
+        constant = {}
+        for name in ("label_column", "kind_column"):
+            if getattr(self, name):
+                constant[getattr(self, name)] = name
+        for c in self.meta_columns or []:
+            constant.setdefault(c, "meta_columns")
+        if not (self.trial_column or constant or self.phase_column):
+            return None
+        return imp.TableSplit(self.trial_column, constant, self.phase_column)
+
+    def _check_table_columns(self, candidates: list[tuple[str, Path]]) -> None:
+        """Before any row is read: every column a setting names, and every ``columns``
+        glob, must be in the header of some table; else one error line naming the column
+        and what the first table has. (A table lacking it while others have it is a bad
+        file, reported when read.)"""
+        named = self._column_settings()
+        globs = {sig: spec for sig, spec in (self.columns or {}).items() if isinstance(spec, str)}
+        if not named and not globs:
+            return
+        headers = []
+        for rel, p in candidates:
+            try:
+                headers.append((rel, imp.table_columns(p)))
+            except BadFile:
+                continue  # reported when read
+        if not headers:
+            return
+        first_rel, first = headers[0]
+        where = f"{first_rel}" + ("" if len(headers) == 1 else f" (and {len(headers) - 1} other table(s))")
+        for setting, col in named.items():
+            if not any(col in names for _, names in headers):
+                raise ConfigError(f"{self._where}: {setting}={col!r} is not a column of {where}; it has "
+                                  f"{imp.column_list(first)}")
+        for sig, spec in globs.items():
+            if not any(fnmatch.fnmatchcase(n, spec) for _, names in headers for n in names):
+                raise ConfigError(f"{self._where}: columns[{sig!r}]={spec!r} matches no column of {where}; it has "
+                                  f"{imp.column_list(first)}")
+        if self.label_column and self.label_values is None:
+            for rel, p in candidates:
+                kind = _parquet_kind(p, self.label_column)
+                if kind is not None and kind in "biuf":
+                    raise ConfigError(f"{self._where}: label_column {self.label_column!r} of {rel} holds "
+                                      f"{'booleans' if kind == 'b' else 'numbers'}, not labels; map them with "
+                                      "dataset.label_values, e.g. {false: success, true: failure}")
+
+    def _column_label(self, rec: imp.Record) -> str | None:
+        """The label from the label and failure-kind columns: the label column's value
+        (through ``label_values``), and for a failed trial (or without a label column)
+        the failure kind (through ``kind_values``; without a map a string kind is the
+        label, a number ``<kind_column>_<value>``)."""
+        label = None
+        if self.label_column:
+            label = self._mapped(rec.constants.get(self.label_column), "label_column", "label_values")
+        if self.kind_column and (label is None or not is_success(label)):
+            label = self._mapped(rec.constants.get(self.kind_column), "kind_column", "kind_values")
+        return label
+
+    def _mapped(self, value, column: str, values: str) -> str:
+        col = getattr(self, column)
+        key = imp.value_key(value)
+        if key == "":
+            raise BadFile(f"empty cells in {column} {col!r}")
+        m = self._value_map(values)
+        if m is not None:
+            if key not in m:
+                raise BadFile(f"{column} {col!r} holds {value!r}, which dataset.{values} does not map (it maps "
+                              f"{', '.join(m)})")
+            return m[key]
+        if isinstance(value, str):
+            return key
+        if column == "kind_column":
+            return f"{col}_{key}"
+        raise ConfigError(f"{self._where}: label_column {col!r} holds {value!r}, not a label; map its values with "
+                          "dataset.label_values, e.g. {false: success, true: failure}")
 
     def _file_specs(self) -> list[FileSpec]:
         if self.files is None:
@@ -297,31 +437,44 @@ class Recorded(Dataset):
             else:
                 rows_of.setdefault(owners[0], []).append(row)
 
+        named = self._column_settings()
+        if named and self._fmt != "table":
+            raise ConfigError(f"{self._where}: {', '.join(named)} apply to the table layout only, and the data under "
+                              f"{root} is {self.detected_}; set dataset.format=table or leave them null")
+        if self._fmt == "table":
+            self._check_table_columns(candidates)
         trials: list[Trial] = []
+        file_notes: list[str] = []
         for rel, p in candidates:
+            read = 0
             try:
-                records, bad_parts = self._import(p)
+                # records are turned into trials one at a time as the reader yields them
+                # (a table holding many trials is streamed)
+                for rec in self._import(p):
+                    if isinstance(rec, imp.BadPart):
+                        skipped.append((rel + rec.suffix, rec.reason))
+                        continue
+                    if isinstance(rec, imp.Note):
+                        file_notes.append(f"{rel}: {rec.text}")
+                        continue
+                    read += 1
+                    name = rel + rec.suffix
+                    mine = rows_of.get(rel, [])
+                    exact = [r for r in mine if r.suffix == rec.suffix]
+                    chosen = exact or [r for r in mine if r.suffix == ""]
+                    for row in chosen or [None]:
+                        tname = _window_name(name, row)
+                        try:
+                            trials.append(self._trial(rec, tname, p, row, self._label_texts(rel, p)))
+                        except BadFile as exc:
+                            skipped.append((tname, exc.reason))
             except imp.NotData as exc:
                 ignored.append((rel, exc.reason))
-                continue
             except BadFile as exc:
-                skipped.append((rel, exc.reason))
-                continue
-            skipped += [(rel + part, reason) for part, reason in bad_parts]
-            for rec in records:
-                name = rel + rec.suffix
-                mine = rows_of.get(rel, [])
-                exact = [r for r in mine if r.suffix == rec.suffix]
-                chosen = exact or [r for r in mine if r.suffix == ""]
-                for row in chosen or [None]:
-                    tname = _window_name(name, row)
-                    try:
-                        trials.append(self._trial(rec, tname, p, row, self._label_texts(rel, p)))
-                    except BadFile as exc:
-                        skipped.append((tname, exc.reason))
+                skipped.append((rel, exc.reason if not read else f"{exc.reason} (after {read} of its trials were read)"))
         self.skipped_ = skipped
         self.ignored_ = ignored
-        self.notes_ = _notes(trials, ignored)
+        self.notes_ = file_notes + _notes(trials, ignored)
         self._report(root, trials, skipped)
         return trials
 
@@ -340,7 +493,9 @@ class Recorded(Dataset):
             except ValueError:
                 pass
         try:
-            records, bad = self._import(p)
+            items = list(self._import(p))
+            records = [r for r in items if isinstance(r, imp.Record)]
+            bad = [(r.suffix, r.reason) for r in items if isinstance(r, imp.BadPart)]
             if bad and not records:
                 raise BadFile("; ".join(f"{k}: {r}" for k, r in bad))
             return [self._trial(r, p.name + r.suffix, p, None, self._label_texts(rel, p), fallback_label=label)
@@ -415,20 +570,23 @@ class Recorded(Dataset):
         stem_rel = rel[: -len(p.suffix)] if p.suffix and rel.endswith(p.suffix) else rel
         return {_norm(k) for k in (rel, stem_rel, p.name, p.stem)}
 
-    def _import(self, p: Path) -> tuple[list[imp.Record], list[tuple[str, str]]]:
+    def _import(self, p: Path):
+        """The file's records, its unreadable parts (``imp.BadPart``) and notes
+        (``imp.Note``), as an iterable (a table holding many trials is a stream)."""
         fmt, tu, tol = self._fmt, self._time_unit(), self.rate_tolerance
         if fmt == "table":
-            return [imp.read_table(p, self.time_column, self.columns, tu, tol, self.time_format)], []
+            return imp.iter_table(p, self.time_column, self.columns, tu, tol, self.time_format, self._split())
         if fmt == "folder":
-            return [self._read_folder(p)], []
+            return [self._read_folder(p)]
         if fmt == "rtde":
-            return [imp.read_rtde(p, tu, tol)], []
+            return [imp.read_rtde(p, tu, tol)]
         if fmt == "franka":
-            return [imp.read_franka(p, self.time_column, tu, tol)], []
+            return [imp.read_franka(p, self.time_column, tu, tol)]
         if fmt == "uci":
-            return imp.read_uci(p, self.period or UCI_PERIOD)
+            records, bad = imp.read_uci(p, self.period or UCI_PERIOD)
+            return [imp.BadPart(k, r) for k, r in bad] + records
         if fmt == "rosbag":
-            return [imp.read_rosbag(p, self.topics, self.stamp, tol)], []
+            return [imp.read_rosbag(p, self.topics, self.stamp, tol)]
         raise ConfigError(f"{self._where}: unknown format {fmt!r}")  # pragma: no cover - validate() catches it
 
     # -- the folder layout ----------------------------------------------------------------
@@ -543,7 +701,12 @@ class Recorded(Dataset):
         t_rel = t - t0
         duration = float(t_rel[-1])
 
-        label = row.label if row is not None and row.label else self._label(parts, rec.label)
+        if row is not None and row.label:
+            label = row.label
+        elif self._fmt == "table" and (self.label_column or self.kind_column):
+            label = self._column_label(rec)
+        else:
+            label = self._label(parts, rec.label)
         if label is None:
             label = fallback_label
         if label is None:
@@ -564,6 +727,7 @@ class Recorded(Dataset):
         meta: dict[str, Any] = {"name": name, "source": str(p), "format": self._fmt}
         meta.update({k: v for k, v in rec.meta.items() if k not in ("phases", "units_applied")})
         meta["rate"] = float(rec.meta.get("rate") or 1.0 / float(np.median(np.diff(t_rel))))
+        meta.update(rec.constants)  # label, kind and meta columns of a table holding many trials
         if "phases" in rec.meta:
             meta["phases"] = _shift_phases(rec.meta["phases"], t0, duration)
         if row is not None:
@@ -603,7 +767,7 @@ class Recorded(Dataset):
                 skipped.append((f"{mp.name} line {line}", "empty 'trial' cell"))
                 continue
             row = ManifestRow(line, key, base=key)
-            if self._fmt == "uci" and "#" in key:
+            if (self._fmt == "uci" or (self._fmt == "table" and self.trial_column)) and "#" in key:
                 row.base, k = key.rsplit("#", 1)
                 row.suffix = "#" + k
             try:
@@ -788,6 +952,24 @@ def detect_layout(root: Path, manifest: Path | None = None, files: bool = False,
                       for k, v in sorted(kinds.items()))
     raise ConfigError(f"dataset recorded: the layout under {root} is ambiguous ({found}); set dataset.format to one "
                       f"of {', '.join(sorted(kinds))} (and dataset.pattern to choose the files)")
+
+
+def _parquet_kind(p: Path, column: str) -> str | None:
+    """The numpy-style kind (b, i, f; O for others) of a Parquet column, from the schema
+    alone; None for other files, a missing column or an unreadable schema."""
+    if p.suffix.lower() not in _TABLE_SUFFIXES:
+        return None
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        schema = pq.read_schema(p)
+    except Exception:  # reported when the file is read
+        return None
+    if column not in schema.names:
+        return None
+    t = schema.field(column).type
+    return "b" if pa.types.is_boolean(t) else "i" if pa.types.is_integer(t) else "f" if pa.types.is_floating(t) else "O"
 
 
 def _window_name(name: str, row: ManifestRow | None) -> str:
