@@ -109,6 +109,10 @@ def test_labels_without_a_kind_map_and_string_labels(tmp_path):
     (tmp_path / "m.csv").write_text("trial,label,split\nt.parquet#101,odd,train\n")
     trials = make(tmp_path, manifest="m.csv").load()
     assert trials[1].label == "odd" and trials[1].meta["split"] == "train" and trials[0].label == "success"
+    # replay reads a file's trials with the same settings and picks one by its name (file#id)
+    read = make(p).read(p)
+    assert [tr.meta["name"] for tr in read] == [f"t.parquet#{100 + i}" for i in range(6)]
+    assert np.array_equal(read[3]["tau"], trials[3]["tau"])
 
 
 def test_bad_trials_are_reported_by_id_and_strict_stops(tmp_path, ext, caplog):

@@ -539,7 +539,7 @@ class TableSplit:
     trial: str | None = None
     constant: dict[str, str] = field(default_factory=dict)
     phase: str | None = None
-    batch_rows: int = 65536
+    batch_rows: int = 16384
 
     def special(self) -> list[str]:
         """The columns this split reads besides time and signals."""
@@ -629,11 +629,43 @@ def table_columns(path: Path) -> list[str]:
     return _csv_layout(path)[0]
 
 
+class Batch:
+    """Rows of a table read together: ``column(c)`` a pandas Series, ``numbers(c)`` its
+    float values (and a mask of cells that are not finite numbers, or None). Parquet
+    batches stay Arrow data: numeric columns go to numpy without a pandas frame."""
+
+    def __init__(self, frame=None, arrow=None):
+        self._frame, self._arrow, self._series = frame, arrow, {}
+        self.n = len(frame) if frame is not None else arrow.num_rows
+
+    def __len__(self) -> int:
+        return self.n
+
+    def column(self, c: str):
+        if self._frame is not None:
+            return self._frame[c]
+        if c not in self._series:
+            self._series[c] = self._arrow.column(c).to_pandas()
+            self._series[c].name = c
+        return self._series[c]
+
+    def numbers(self, c: str) -> tuple[np.ndarray, np.ndarray | None]:
+        if self._arrow is not None:
+            import pyarrow as pa
+
+            col = self._arrow.column(c)
+            if pa.types.is_floating(col.type) or pa.types.is_integer(col.type) or pa.types.is_boolean(col.type):
+                v = np.asarray(col.to_numpy(zero_copy_only=False), dtype=float)  # nulls become NaN
+                bad = ~np.isfinite(v)
+                return v, (bad if bad.any() else None)
+        return _numbers(self.column(c))
+
+
 def table_batches(path: Path, columns: Sequence[str], batch_rows: int, text: Sequence[str] = ()):
-    """The rows of a Parquet or CSV table as pandas frames of ``batch_rows`` rows (the
-    last one shorter), only ``columns`` read; Parquet by its row groups
-    (``ParquetFile.iter_batches``), CSV in chunks; ``text`` columns of a CSV are kept as
-    strings. A file that breaks part way is a BadFile naming the row."""
+    """The rows of a Parquet or CSV table as Batches of ``batch_rows`` rows (the last one
+    shorter), only ``columns`` read: Parquet row group by row group
+    (``ParquetFile.iter_batches``), CSV in chunks (pandas); ``text`` columns of a CSV
+    are kept as strings. A file that breaks part way is a BadFile naming the row."""
     import pandas as pd
 
     path = Path(path)
@@ -646,17 +678,15 @@ def table_batches(path: Path, columns: Sequence[str], batch_rows: int, text: Seq
             batches = pf.iter_batches(batch_size=batch_rows, columns=list(columns))
         except Exception as exc:
             raise BadFile(f"not a readable Parquet file ({type(exc).__name__}: {str(exc).splitlines()[0][:120]})") from exc
-        convert = lambda b: b.to_pandas()  # noqa: E731
+        convert = lambda b: Batch(arrow=b)  # noqa: E731
     else:
         names, sep, skip = _csv_layout(path)
-        strip = {n.strip().strip('"'): n for n in names}
         batches = pd.read_csv(path, sep=sep, skiprows=skip, usecols=lambda c: c.strip().strip('"') in wanted,
-                              dtype={strip.get(c, c): str for c in text}, chunksize=batch_rows,
-                              skipinitialspace=True, engine="c")
+                              dtype={c: str for c in text}, chunksize=batch_rows, skipinitialspace=True, engine="c")
 
         def convert(df):
             df.columns = [str(c).strip().strip('"') for c in df.columns]
-            return df
+            return Batch(frame=df)
     done = 0
     while True:
         try:
@@ -666,9 +696,9 @@ def table_batches(path: Path, columns: Sequence[str], batch_rows: int, text: Seq
         except Exception as exc:  # pandas' ParserError, pyarrow's ArrowInvalid, ...
             raise BadFile(f"cannot be read after row {done} ({type(exc).__name__}: "
                           f"{str(exc).strip().splitlines()[0][:160]})") from exc
-        df = convert(b)
-        done += len(df)
-        yield df
+        batch = convert(b)
+        done += len(batch)
+        yield batch
 
 
 def _numbers(s) -> tuple[np.ndarray, np.ndarray | None]:
@@ -681,6 +711,35 @@ def _numbers(s) -> tuple[np.ndarray, np.ndarray | None]:
         v = pd.to_numeric(s, errors="coerce").to_numpy(dtype=float, na_value=np.nan)
     bad = ~np.isfinite(v)
     return v, (bad if bad.any() else None)
+
+
+def _comparable(s) -> tuple[np.ndarray, bool]:
+    """(values to compare row with row, whether they are ``value_key`` texts): integer
+    and boolean columns, and float ones without gaps, as they are (cheap); others as keys."""
+    kind = s.dtype.kind
+    if kind in "iub":
+        return s.to_numpy(), False
+    if kind == "f":
+        v = s.to_numpy()
+        if not np.isnan(v).any():
+            return v, False
+    return _keys(s), True
+
+
+class _Cell:
+    """The first value of a constant column in a trial, and how to compare others with it."""
+
+    __slots__ = ("key", "value", "row", "comp", "is_key")
+
+    def __init__(self, value, row: int, comp, is_key: bool):
+        self.value, self.row, self.comp, self.is_key = value, row, comp, is_key
+        self.key = comp if is_key else value_key(comp)
+
+    def differs(self, seg: np.ndarray, is_key: bool) -> np.ndarray:
+        if is_key == self.is_key:
+            return seg != self.comp
+        keys = seg if is_key else np.array([value_key(x) for x in seg], dtype=object)
+        return keys != self.key
 
 
 def _describe_cell(s, i: int, row: int) -> str:
@@ -703,10 +762,19 @@ class _Open:
     def __init__(self, key: str, ident: Any, row: int):
         self.key, self.id, self.first_row, self.last_row = key, ident, row, row
         self.t, self.v, self.n = [], [], 0
-        self.first: dict[str, tuple[str, Any, int]] = {}  # column -> (key, value, row)
+        self.first: dict[str, _Cell] = {}
         self.phases: list[list] = []  # [name, index of the trial's sample that starts it]
         self.last_phase, self.seen_phases = None, {}
         self.error: str | None = None
+
+
+def _runs(ids: np.ndarray, is_key: bool) -> tuple[list[int], list[int], list[str]]:
+    """(starts, ends, keys) of the runs of equal ids in one batch."""
+    n = len(ids)
+    starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]]).tolist()
+    ends = starts[1:] + [n]
+    keys = [ids[a] if is_key else value_key(ids[a]) for a in starts]
+    return starts, ends, keys
 
 
 def _trial_extent(path: Path, trial: str, batch_rows: int) -> tuple[dict[str, int], dict[str, int]]:
@@ -715,18 +783,15 @@ def _trial_extent(path: Path, trial: str, batch_rows: int) -> tuple[dict[str, in
     last: dict[str, int] = {}
     runs: dict[str, int] = {}
     prev, r0 = None, 0
-    for df in table_batches(path, [trial], batch_rows, text=[trial]):
-        keys = _keys(df[trial])
-        n = len(keys)
+    for batch in table_batches(path, [trial], batch_rows, text=[trial]):
+        n = len(batch)
         if n == 0:
             continue
-        starts = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
-        ends = np.r_[starts[1:], n]
-        for a, b in zip(starts, ends):
-            k = keys[a]
+        starts, ends, keys = _runs(*_comparable(batch.column(trial)))
+        for a, b, k in zip(starts, ends, keys):
             if not (a == 0 and k == prev):
                 runs[k] = runs.get(k, 0) + 1
-            last[k] = r0 + int(b) - 1
+            last[k] = r0 + b - 1
         prev, r0 = keys[-1], r0 + n
     return last, runs
 
@@ -742,9 +807,10 @@ def read_table_trials(path: Path, time_column, columns: dict | None, time_unit: 
     With ``split.trial`` a first pass reads the trial-id column alone and finds each
     id's last row; the second reads ``batch_rows`` rows at a time (only the columns in
     use) and yields every trial as soon as its last row has been read, so a table whose
-    trials are contiguous holds one trial and one batch at a time. The rows of an id
-    that reappears after others join its trial, which is held until its last row (and a
-    Note says so). Rows with an empty id belong to no trial (a BadPart)."""
+    trials are contiguous holds one trial and one batch at a time (and Parquet one row
+    group: pyarrow decodes a row group's column chunks whole). The rows of an id that
+    reappears after others join its trial, which is held until its last row (a Note
+    says so). Rows with an empty id belong to no trial (a BadPart)."""
     path = Path(path)
     names = table_columns(path)
     special = split.special()
@@ -759,7 +825,6 @@ def read_table_trials(path: Path, time_column, columns: dict | None, time_unit: 
         raise BadFile(f"column {', '.join(map(repr, clash))} is both a signal component and "
                       f"{', '.join(split.constant.get(c, 'the trial or phase column') for c in clash)}")
     read_cols = list(dict.fromkeys(tcols + special + sig_cols))
-    text_cols = [c for c in special if c == split.trial]
     last, runs = _trial_extent(path, split.trial, split.batch_rows) if split.trial else ({}, {})
     scattered = [k for k, n in runs.items() if n > 1]
     if scattered:
@@ -775,8 +840,6 @@ def read_table_trials(path: Path, time_column, columns: dict | None, time_unit: 
     def finish(st: _Open):
         if st.error is not None:
             return BadPart(f"#{st.key}", st.error)
-        if st.n == 0:
-            return BadPart(f"#{st.key}", "no rows")
         t = np.concatenate(st.t)
         t = on_clock([t])[0][0] if t.dtype.kind == "i" else to_seconds(t, time_unit)
         try:
@@ -796,91 +859,86 @@ def read_table_trials(path: Path, time_column, columns: dict | None, time_unit: 
         if split.phase:
             meta["phases"] = [[name, float(t[i])] for name, i in st.phases]
         rec = Record(t, signals, meta, suffix=f"#{st.key}" if split.trial else "")
-        rec.constants = {c: _plain(first[1]) for c, first in st.first.items()}
+        rec.constants = {c: _plain(cell.value) for c, cell in st.first.items()}
         return rec
 
-    for df in table_batches(path, read_cols, split.batch_rows, text=text_cols):
-        n = len(df)
+    for batch in table_batches(path, read_cols, split.batch_rows, text=[split.trial] if split.trial else []):
+        n = len(batch)
         if n == 0:
             continue
         rows = r0 + 1 + np.arange(n)  # 1-based data rows of the file
         # time: float in time_unit, or int64 nanoseconds (stamp pairs, date-time strings)
         try:
             if datetime_time is None:
-                datetime_time = len(tcols) == 1 and time_format is None and df[tcols[0]].dtype.kind == "M"
+                datetime_time = len(tcols) == 1 and time_format is None and batch.column(tcols[0]).dtype.kind == "M"
             if datetime_time:
-                tv, tbad = df[tcols[0]].to_numpy(dtype="datetime64[ns]").astype(np.int64), df[tcols[0]].isna().to_numpy()
+                ts = batch.column(tcols[0])
+                tv, tbad = ts.to_numpy(dtype="datetime64[ns]").astype(np.int64), ts.isna().to_numpy()
                 tbad = tbad if tbad.any() else None
             else:
-                ns, _ = stamps_of(lambda c: df[c].astype(str).tolist(), names, time_column, time_unit, time_format,
-                                  rows.tolist())
-                if ns is not None:
-                    tv, tbad = ns, None
-                else:
-                    tv, tbad = _numbers(df[tcols[0]])
+                ns, _ = stamps_of(lambda c: batch.column(c).astype(str).tolist(), names, time_column, time_unit,
+                                  time_format, rows.tolist())
+                tv, tbad = (ns, None) if ns is not None else batch.numbers(tcols[0])
         except BadFile as exc:
             raise BadFile(f"{exc.reason} (rows are counted from the first data row)") from None
         vals = np.empty((n, len(sig_cols)))
         bad = np.zeros(n, bool) if tbad is None else tbad.copy()
         for k, c in enumerate(sig_cols):
-            vals[:, k], b = _numbers(df[c])
+            vals[:, k], b = batch.numbers(c)
             if b is not None:
                 bad |= b
-        ckeys = {c: _keys(df[c]) for c in split.constant}
-        pkeys = _keys(df[split.phase]) if split.phase else None
+        consts = {c: _comparable(batch.column(c)) for c in split.constant}
+        phase = _comparable(batch.column(split.phase)) if split.phase else None
         if split.trial:
-            ids = _keys(df[split.trial])
-            raw_ids = df[split.trial].to_numpy(dtype=object)
-            starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
+            id_col = batch.column(split.trial)
+            starts, ends, keys = _runs(*_comparable(id_col))
         else:
-            ids, raw_ids, starts = None, None, np.array([0])
-        ends = np.r_[starts[1:], n]
-        for a, b in zip(starts.tolist(), ends.tolist()):
-            key = ids[a] if ids is not None else ""
-            if ids is not None and key == "":
+            id_col, starts, ends, keys = None, [0], [n], [""]
+        for a, b, key in zip(starts, ends, keys):
+            if id_col is not None and key == "":
                 empty_ids += b - a
                 first_empty = first_empty or int(rows[a])
                 continue
             st = open_.get(key)
             if st is None:
-                st = open_[key] = _Open(key, raw_ids[a] if raw_ids is not None else None, int(rows[a]))
+                st = open_[key] = _Open(key, id_col.iloc[a] if id_col is not None else None, int(rows[a]))
+            if st.error is None and bad[a:b].any():
+                i = a + int(np.argmax(bad[a:b]))
+                if tbad is not None and tbad[i]:
+                    st.error = _describe_cell(batch.column(tcols[0]), i, int(rows[i]))
+                else:
+                    col = next(c for k, c in enumerate(sig_cols) if not np.isfinite(vals[i, k]))
+                    st.error = _describe_cell(batch.column(col), i, int(rows[i]))
             if st.error is None:
-                seg_bad = bad[a:b]
-                if seg_bad.any():
-                    i = a + int(np.argmax(seg_bad))
-                    if tbad is not None and tbad[i]:
-                        st.error = _describe_cell(df[tcols[0]], i, int(rows[i]))
-                    else:
-                        col = next(c for c in sig_cols if not np.isfinite(vals[i, sig_cols.index(c)]))
-                        st.error = _describe_cell(df[col], i, int(rows[i]))
-            if st.error is None:
-                for c, keys in ckeys.items():
-                    seg = keys[a:b]
+                for c, (comp, is_key) in consts.items():
                     if c not in st.first:
-                        st.first[c] = (seg[0], df[c].iloc[a], int(rows[a]))
-                    k0, v0, row0 = st.first[c]
-                    diff = seg != k0
+                        st.first[c] = _Cell(batch.column(c).iloc[a], int(rows[a]), comp[a], is_key)
+                    cell = st.first[c]
+                    diff = cell.differs(comp[a:b], is_key)
                     if diff.any():
                         i = a + int(np.argmax(diff))
                         st.error = (f"column {c!r} (dataset.{split.constant[c]}) is not constant within the trial "
-                                    f"({_plain(v0)!r} at row {row0}, {_plain(df[c].iloc[i])!r} at row {int(rows[i])})")
+                                    f"({_plain(cell.value)!r} at row {cell.row}, {_plain(batch.column(c).iloc[i])!r} "
+                                    f"at row {int(rows[i])})")
                         break
             if st.error is not None:
                 st.t, st.v = [], []  # a trial that will be skipped keeps no data
             else:
-                if pkeys is not None:
-                    seg = pkeys[a:b]
-                    change = np.flatnonzero(np.r_[seg[0] != st.last_phase, seg[1:] != seg[:-1]])
+                if phase is not None:
+                    comp, is_key = phase
+                    seg = comp[a:b]
+                    first_change = st.last_phase is None or (seg[0] if is_key else value_key(seg[0])) != st.last_phase
+                    change = np.flatnonzero(np.r_[first_change, seg[1:] != seg[:-1]])
                     for i in change.tolist():
-                        name = seg[i]
+                        name = seg[i] if is_key else value_key(seg[i])
                         count = st.seen_phases[name] = st.seen_phases.get(name, 0) + 1
                         st.phases.append([name if count == 1 else f"{name}#{count}", st.n + i])
-                    st.last_phase = seg[-1]
+                    st.last_phase = seg[-1] if is_key else value_key(seg[-1])
                 st.t.append(tv[a:b])
                 st.v.append(vals[a:b])
                 st.n += b - a
             st.last_row = int(rows[b - 1])
-            if ids is not None and last.get(key) == r0 + b - 1:
+            if id_col is not None and last.get(key) == r0 + b - 1:
                 yield finish(open_.pop(key))
         r0 += n
     if r0 == 0:
