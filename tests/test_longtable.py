@@ -93,6 +93,15 @@ def test_one_table_splits_into_trials_with_labels_kinds_meta_and_phases(tmp_path
         assert tr.meta["rows"] == [40 * i + 1, 40 * i + 40]
 
 
+def test_without_trial_column_the_restarting_clock_points_at_it(tmp_path):
+    p = write(long_table(1, 1), tmp_path / "t.parquet")
+    ds = Recorded(path=str(p), default_label="success")
+    ds.plugin_name = "recorded"
+    with pytest.raises(CorruptFileError, match=r"time stamps go backwards at sample 40 \(t=0 after 0.39\); if the "
+                                                r"table holds many trials, name the column .* dataset.trial_column"):
+        ds.load()
+
+
 def test_labels_without_a_kind_map_and_string_labels(tmp_path):
     df = long_table(2, 2)
     df["outcome"] = np.where(df["anomaly"], "nok", "ok")

@@ -488,7 +488,14 @@ def read_table(path: Path, time_column, columns: dict | None, time_unit: str,
         ns = df[tcols[0]].to_numpy(dtype="datetime64[ns]").astype(np.int64)
     mapping = resolve_columns(columns, names, exclude=tcols)
     t = on_clock([ns])[0][0] if ns is not None else to_seconds(get(tcols)[:, 0], time_unit)
-    rate = check_time(t, rate_tolerance, lines=lines)
+    try:
+        rate = check_time(t, rate_tolerance, lines=lines)
+    except BadFile as exc:
+        if "go backwards" not in exc.reason:
+            raise
+        # the usual cause: one table holding many executions, each restarting its clock
+        raise BadFile(f"{exc.reason}; if the table holds many trials, name the column of each row's execution "
+                      "with dataset.trial_column") from None
     return Record(t, {sig: get(cols) for sig, cols in mapping.items()}, {"rate": rate})
 
 
@@ -674,7 +681,10 @@ def table_batches(path: Path, columns: Sequence[str], batch_rows: int, text: Seq
         import pyarrow.parquet as pq
 
         try:
-            pf = pq.ParquetFile(path)
+            # pre_buffer=False: with pyarrow's default pre-buffering, the column chunks read
+            # stay cached until the reader ends, i.e. the whole file (measured: 1.1 GB of
+            # Arrow memory for a 1 GB file, against 0.19 GB without)
+            pf = pq.ParquetFile(path, pre_buffer=False)
             batches = pf.iter_batches(batch_size=batch_rows, columns=list(columns))
         except Exception as exc:
             raise BadFile(f"not a readable Parquet file ({type(exc).__name__}: {str(exc).splitlines()[0][:120]})") from exc
@@ -777,23 +787,60 @@ def _runs(ids: np.ndarray, is_key: bool) -> tuple[list[int], list[int], list[str
     return starts, ends, keys
 
 
+def _ids(s) -> tuple[np.ndarray, bool]:
+    """The trial ids of a batch as values to compare row with row (``_runs``): numbers
+    and booleans as they are, text stripped (an empty cell ``""``)."""
+    if s.dtype.kind in "iub" or (s.dtype.kind == "f" and not np.isnan(s.to_numpy()).any()):
+        return s.to_numpy(), False
+    return s.fillna("").astype(str).str.strip().to_numpy(dtype=object), False
+
+
+def _arrow_csv_ids(path: Path, trial: str):
+    """The trial-id column of a comma- or semicolon-separated CSV as text, one array a
+    block, by pyarrow's streaming CSV reader (about 3 times pandas' speed); None where it
+    is not such a file."""
+    names, sep, skip = _csv_layout(path)
+    if sep not in (",", ";"):
+        return None
+    import pyarrow as pa
+    import pyarrow.compute as pc
+    import pyarrow.csv as pcsv
+
+    reader = pcsv.open_csv(path, read_options=pcsv.ReadOptions(skip_rows=skip),
+                           parse_options=pcsv.ParseOptions(delimiter=sep),
+                           convert_options=pcsv.ConvertOptions(include_columns=[trial], column_types={trial: pa.string()}))
+    return (pc.utf8_trim_whitespace(b.column(0).fill_null("")).to_numpy(zero_copy_only=False) for b in reader)
+
+
 def _trial_extent(path: Path, trial: str, batch_rows: int) -> tuple[dict[str, int], dict[str, int]]:
     """A first pass over the trial-id column only: (id -> its last row, id -> how many
-    separate runs of rows it has)."""
-    last: dict[str, int] = {}
-    runs: dict[str, int] = {}
-    prev, r0 = None, 0
-    for batch in table_batches(path, [trial], batch_rows, text=[trial]):
-        n = len(batch)
-        if n == 0:
-            continue
-        starts, ends, keys = _runs(*_comparable(batch.column(trial)))
-        for a, b, k in zip(starts, ends, keys):
-            if not (a == 0 and k == prev):
-                runs[k] = runs.get(k, 0) + 1
-            last[k] = r0 + b - 1
-        prev, r0 = keys[-1], r0 + n
-    return last, runs
+    separate runs of rows it has). A CSV's ids are read as text, as in the second pass."""
+    path = Path(path)
+
+    def scan(arrays):
+        last: dict[str, int] = {}
+        runs: dict[str, int] = {}
+        prev, r0 = None, 0
+        for ids in arrays:
+            n = len(ids)
+            if n == 0:
+                continue
+            starts, ends, keys = _runs(ids, False)
+            for a, b, k in zip(starts, ends, keys):
+                if not (a == 0 and k == prev):
+                    runs[k] = runs.get(k, 0) + 1
+                last[k] = r0 + b - 1
+            prev, r0 = keys[-1], r0 + n
+        return last, runs
+
+    if path.suffix.lower() not in (".parquet", ".pq"):
+        try:
+            arrays = _arrow_csv_ids(path, trial)
+            if arrays is not None:
+                return scan(arrays)
+        except Exception:  # an odd header or row: pandas reads the file (and names what is wrong)
+            pass
+    return scan(_ids(b.column(trial))[0] for b in table_batches(path, [trial], batch_rows, text=[trial]))
 
 
 def read_table_trials(path: Path, time_column, columns: dict | None, time_unit: str, rate_tolerance: float | None,
@@ -848,6 +895,7 @@ def read_table_trials(path: Path, time_column, columns: dict | None, time_unit: 
             # the sample counts from the trial's first row; say the file's row
             return BadPart(f"#{st.key}", f"{exc.reason} (the trial starts at row {st.first_row})")
         v = np.concatenate(st.v)  # a copy: the batches the rows came from are freed
+        st.t, st.v = [], []
         signals, j = {}, 0
         for sig, w in zip(mapping, widths):
             signals[sig] = v[:, j:j + w] if len(mapping) == 1 else np.ascontiguousarray(v[:, j:j + w])
@@ -891,7 +939,7 @@ def read_table_trials(path: Path, time_column, columns: dict | None, time_unit: 
         phase = _comparable(batch.column(split.phase)) if split.phase else None
         if split.trial:
             id_col = batch.column(split.trial)
-            starts, ends, keys = _runs(*_comparable(id_col))
+            starts, ends, keys = _runs(*_ids(id_col))
         else:
             id_col, starts, ends, keys = None, [0], [n], [""]
         for a, b, key in zip(starts, ends, keys):
