@@ -1,6 +1,13 @@
 """Trial-level evaluation: verdicts, the confusion matrix actual outcome × verdict,
 *missed failures* (failed executions judged successful) and *false alarms*
-(successful executions judged failed), and the latency from onset to first alarm."""
+(successful executions judged failed), and the latency from onset to first alarm.
+
+Alarms before onset: a failed trial whose first alarm fires before the anomaly's onset
+was judged failed, but not because of the anomaly (a monitor stops the robot at its first
+alarm, before the anomaly began). Such a trial counts in ``alarms_before_onset`` (a kind
+of false alarm, its own count and rate) and has no latency; latency is measured only over
+first alarms at or after onset, so it is never negative. ``alarm_timing`` is the one rule,
+used by every protocol that times alarms."""
 from __future__ import annotations
 
 import warnings
@@ -29,15 +36,39 @@ class TrialResult:
         return is_success(self.label)
 
     @property
+    def before_onset(self) -> bool:
+        """The first alarm fired before the anomaly's onset (module docstring)."""
+        return alarm_timing(self.first_alarm, self.onset)[1]
+
+    @property
     def latency(self) -> float | None:
-        if self.first_alarm is None or self.onset is None:
-            return None
-        return self.first_alarm - self.onset
+        """s from onset to the first alarm, where that alarm is at or after onset; None
+        without an alarm time, an onset, or with an alarm before onset."""
+        return alarm_timing(self.first_alarm, self.onset)[0]
 
     def as_row(self) -> dict:
         d = asdict(self)
         d["latency"] = self.latency
+        d["alarm_before_onset"] = self.before_onset
         return d
+
+
+def alarm_timing(first_alarm: float | None, onset: float | None) -> tuple[float | None, bool]:
+    """(latency s or None, whether the alarm came before onset) of a first alarm at
+    ``first_alarm`` s for an anomaly starting at ``onset`` s: an alarm at or after onset
+    has latency ``first_alarm - onset`` >= 0; one before onset has no latency and counts
+    as an alarm before onset; without either time, (None, False)."""
+    if first_alarm is None or onset is None:
+        return None, False
+    if first_alarm < onset:
+        return None, True
+    return float(first_alarm - onset), False
+
+
+def first_alarm(t, alarms) -> float | None:
+    """Time of the first True of the per-sample ``alarms`` at times ``t``, None if none."""
+    alarms = np.asarray(alarms, bool).ravel()
+    return float(np.asarray(t, float)[np.argmax(alarms)]) if alarms.any() else None
 
 
 def judge(detector: Detector, seqs: Sequence[FeatureSeq | FeatureVec]) -> list[TrialResult]:
@@ -47,7 +78,7 @@ def judge(detector: Detector, seqs: Sequence[FeatureSeq | FeatureVec]) -> list[T
     for s in seqs:
         alarms = np.asarray(detector.alarm(s), bool)
         timed = isinstance(s, FeatureSeq)
-        first = float(s.t[np.argmax(alarms)]) if alarms.any() and timed else None
+        first = first_alarm(s.t, alarms) if timed else None
         out.append(TrialResult(s.label, s.meta.get("seed"), bool(alarms.any()), first, s.onset if timed else None))
     return out
 
@@ -67,12 +98,20 @@ def metrics(results: Sequence[TrialResult]) -> dict[str, float]:
     needs a failed test trial, ``false_alarms`` a successful one, and ``accuracy`` both
     (over one outcome alone it would be one rate presented as overall); see
     ``undefined_rates``. ``test_trials_success`` and ``test_trials_failure`` count what
-    the rates are over."""
+    the rates are over.
+
+    ``alarms_before_onset_count``: failed trials whose first alarm fired before the
+    anomaly's onset; ``alarms_before_onset`` its rate over the failed trials with an
+    onset and alarm times (only where there is one). They stay judged failed in
+    ``missed_failures``; ``latency_*`` (s, >= 0) are over the first alarms at or after
+    onset only, ``latency_trials`` their count (module docstring)."""
     ok = [r for r in results if r.success]
     bad = [r for r in results if not r.success]
     missed = sum(not r.judged_failed for r in bad)
     false_alarms = sum(r.judged_failed for r in ok)
     lat = [r.latency for r in bad if r.judged_failed and r.latency is not None]
+    timed = [r for r in bad if r.onset is not None]  # where "before onset" can be told
+    early = sum(r.before_onset for r in timed)
     m = {
         "n_test": float(len(results)),
         "n_failed": float(len(bad)),
@@ -88,6 +127,10 @@ def metrics(results: Sequence[TrialResult]) -> dict[str, float]:
         m["false_alarms"] = false_alarms / len(ok)
     if ok and bad:
         m["accuracy"] = (len(results) - missed - false_alarms) / len(results)
+    if timed:
+        m["alarms_before_onset_count"] = float(early)
+        m["alarms_before_onset"] = early / len(timed)
+        m["latency_trials"] = float(len(lat))
     if lat:
         m["latency_mean"] = float(np.mean(lat))
         m["latency_median"] = float(np.median(lat))

@@ -3,8 +3,9 @@
 Per task (Franka; ``peg``, ``key``, ``screw``): 20 successful training trials (plus 20
 failed ones for the supervised SVM, which the paper trains on both), and 20 test trials
 per state. Every detector judges the same cached trials. Logged: per task x detector the
-confusion matrix (states x verdict), missed-failure and false-alarm rates and detection
-latency; one combined table (``results/tpem_paper.csv``); figures like the paper's Fig. 6
+confusion matrix (states x verdict), missed-failure and false-alarm rates, the failed
+trials alarmed before their onset and the detection latency over the alarms at or after
+onset (framework.evaluation); one combined table (``results/tpem_paper.csv``); figures like the paper's Fig. 6
 (confusion matrices of TPEM and the baselines), Figs. 4-5 (TPEM's hose per task with a
 successful and a failed trial) and Fig. 2 (TPEM's false alarms on successful trials over
 k x l, by rescoring the fitted model; ``experiment=tpem_fig2`` runs the same grid as a
@@ -161,7 +162,7 @@ class TPEMPaper(Protocol):
                    "paper_missed_failures": PAPER.get((tname, dname, "missed_failures")),
                    "paper_false_alarms": PAPER.get((tname, dname, "false_alarms"))}
             self.rows.append(row)
-            for key in ("missed_failures", "false_alarms", "latency_median"):
+            for key in ("missed_failures", "false_alarms", "alarms_before_onset", "latency_median"):
                 if key in m:
                     metrics[f"{tname}.{dname}.{key}"] = m[key]
             ctx.tracker.log_text(evaluation.format_confusion(matrix, outcomes), f"results/{tname}/{dname}_confusion.txt")
@@ -224,7 +225,8 @@ class TPEMPaper(Protocol):
 
     def _table_csv(self) -> str:
         buf = io.StringIO()
-        keys = ["task", "detector", "missed_failures", "false_alarms", "latency_median", "accuracy",
+        keys = ["task", "detector", "missed_failures", "false_alarms", "alarms_before_onset", "latency_median",
+                "latency_trials", "accuracy",
                 "n_failed", "n_successful", "fit_s", "paper_missed_failures", "paper_false_alarms"]
         w = csv.DictWriter(buf, fieldnames=keys, extrasaction="ignore")
         w.writeheader()
@@ -235,13 +237,17 @@ class TPEMPaper(Protocol):
         def pct(v):
             return "   -  " if v is None or v != v else f"{100 * v:5.1f}%"
         lines = ["", "TPEM paper protocol (ours | paper)",
-                 f"{'task':<7}{'detector':<13}{'missed failures':>22}{'false alarms':>22}{'latency':>10}"]
+                 f"{'task':<7}{'detector':<13}{'missed failures':>22}{'false alarms':>22}{'before onset':>14}"
+                 f"{'latency':>10}"]
         for r in self.rows:
             lat = r.get("latency_median")
             lines.append(f"{r['task']:<7}{r['detector']:<13}"
                          f"{pct(r.get('missed_failures')):>12} | {pct(r['paper_missed_failures']):>6}"
                          f"{pct(r.get('false_alarms')):>12} | {pct(r['paper_false_alarms']):>6}"
+                         f"{pct(r.get('alarms_before_onset')):>14}"
                          f"{'' if lat is None else f'{lat:8.3f} s':>10}")
+        lines.append("before onset: failed trials whose first alarm came before the anomaly began (a false alarm "
+                     "of a kind); latency: median s from onset over the alarms at or after onset")
         if "screw.first_turn_share_of_successes" in metrics:
             lines.append(f"screw: thread found on the first revolution in "
                          f"{100 * metrics['screw.first_turn_share_of_successes']:.0f} % of successful test trials "

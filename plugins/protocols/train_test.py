@@ -1,7 +1,8 @@
 """The plain protocol (``protocol=train_test``, the default): fit the feature and the
 detector on the training trials, judge every test trial, log the confusion matrix
-(actual outcome x verdict), the missed-failure and false-alarm rates, the latency from
-onset to first alarm, one row per test trial, the figures and the fitted model.
+(actual outcome x verdict), the missed-failure and false-alarm rates, the failed trials
+alarmed before their anomaly's onset, the latency from onset to first alarm (over alarms
+at or after onset), one row per test trial, the figures and the fitted model.
 
 Trials are simulated by the ``task`` on the ``robot`` and ``backend`` (cached by config
 and seed), or read by a ``dataset``. Parameters: ``train`` and ``test``, outcome ->
@@ -146,9 +147,16 @@ class TrainTest(Protocol):
             "   (successful executions judged failed)",
             *(f"undefined        {line}" for line in getattr(self, "_undefined", [])),
         ]
-        if "latency_median" in metrics:
-            lines.append(f"latency          onset to first alarm: median {metrics['latency_median']:.3f} s, "
-                         f"mean {metrics['latency_mean']:.3f} s, max {metrics['latency_max']:.3f} s")
+        if "alarms_before_onset_count" in metrics:
+            n_early, n_lat = int(metrics["alarms_before_onset_count"]), int(metrics["latency_trials"])
+            n_timed = sum(not r.success and r.onset is not None for r in self._results)
+            lines.append(f"before onset     {_pct(n_early, n_timed, 'failed')}"
+                         "   (failed executions whose first alarm came before the anomaly began: "
+                         "a false alarm of a kind, no latency)")
+            if "latency_median" in metrics:
+                lines.append(f"latency          onset to first alarm: median {metrics['latency_median']:.3f} s, "
+                             f"mean {metrics['latency_mean']:.3f} s, max {metrics['latency_max']:.3f} s "
+                             f"(over the {n_lat} alarm{'s' if n_lat != 1 else ''} at or after onset)")
         return "\n".join(lines)
 
 

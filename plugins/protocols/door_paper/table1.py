@@ -17,23 +17,23 @@ from collections import defaultdict
 
 import numpy as np
 
+from framework import evaluation
 from framework.params import clone
 from plugins.protocols.door_paper.excess_force import sweep
 
 
 def detection(t, force, score, onset: float) -> dict:
     """Table 1 for one anomalous opening: the first alarm (score > 0); an alarm before
-    ``onset`` is a false alarm. Latency s from onset; excess force = force at the alarm
+    ``onset`` is a false alarm (``early``; framework.evaluation.alarm_timing, the rule of
+    every protocol). Latency s from onset; excess force = force at the alarm
     minus force at onset (N), the force the anomaly added before it was caught."""
     t, force, alarm = np.asarray(t), np.asarray(force), np.asarray(score).ravel() > 0
-    if alarm.any() and t[np.argmax(alarm)] < onset:
-        return {"detected": False, "early": True, "latency": math.nan, "excess": math.nan}
-    after = alarm & (t >= onset)
-    if not after.any():
-        return {"detected": False, "early": False, "latency": math.nan, "excess": math.nan}
-    i = int(np.argmax(after))
+    latency, early = evaluation.alarm_timing(evaluation.first_alarm(t, alarm), onset)
+    if latency is None:  # an alarm before onset (early), or none at all
+        return {"detected": False, "early": early, "latency": math.nan, "excess": math.nan}
+    i = int(np.argmax(alarm))
     f_onset = float(np.interp(onset, t, force))
-    return {"detected": True, "early": False, "latency": float(t[i] - onset), "excess": float(force[i] - f_onset)}
+    return {"detected": True, "early": False, "latency": latency, "excess": float(force[i] - f_onset)}
 
 
 def causal_mean(t, x, window_s: float) -> np.ndarray:
