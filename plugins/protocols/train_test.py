@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import io
+from collections import Counter
 
 from tqdm.auto import tqdm
 
@@ -99,23 +100,28 @@ class TrainTest(Protocol):
         tracker.log_text(evaluation.format_confusion(self._matrix, source.outcomes), "results/confusion.txt")
         tracker.log_model(detector, feature)
         if ctx.figures and tracker.enabled:
-            self._log_figures(tracker, test_x)
+            self._log_figures(tracker, [tr.label for tr in train], test_x)
         return metrics
 
-    def _log_figures(self, tracker, test_x) -> None:
+    def _log_figures(self, tracker, train_labels, test_x) -> None:
         import matplotlib.pyplot as plt
 
-        from framework.plotting import confusion_figure, hose_figure
+        from framework.plotting import confusion_figure, hose_figure, params_text, run_title
 
-        names = self._names
-        fig = confusion_figure(self._matrix, self._source.outcomes, title=f"{names['detector']} on {names['task']}")
+        names, detector = self._names, self._detector
+        params = params_text(detector.get_params(), ("k", "l") if hasattr(detector, "hose") else None)
+        train_counts = dict(Counter(train_labels))
+        test_counts = dict(Counter(r.label for r in self._results))
+        fig = confusion_figure(self._matrix, self._source.outcomes,
+                               title=run_title(names["detector"], names, params, train_counts, test_counts))
         tracker.log_figure(fig, "figures/confusion_matrix.png")
         plt.close(fig)
-        if hasattr(self._detector, "hose"):
+        if hasattr(detector, "hose"):
             ok = next((x for x in test_x if is_success(x.label)), None)
             bad = next((x for x in test_x if not is_success(x.label)), None)
             examples = [x for x in (ok, bad) if x is not None]
-            fig = hose_figure(self._detector, examples, title=f"{names['detector']} hose on {names['task']}")
+            fig = hose_figure(detector, examples, n_train=len(train_labels),
+                              title=run_title(f"{names['detector']} hose", names, params, train_counts, test_counts))
             tracker.log_figure(fig, "figures/hose.png")
             plt.close(fig)
 
