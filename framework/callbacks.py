@@ -56,4 +56,5 @@ def _heatmap(rows, keys, metric):
     grid = np.full((len(ys), len(xs)), np.nan)
     for (a, b), m in rows:
         grid[ys.index(float(a)), xs.index(float(b))] = m
-    return heatmap_figure(grid, ys, xs, keys[0], keys[1], metric)
+    return heatmap_figure(grid, ys, xs, keys[0], keys[1], f"sweep: {metric} over {keys[0]} × {keys[1]}, "
+                          f"{len(rows)} runs", fmt="{:.3g}", colorbar_label=metric)

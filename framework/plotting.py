@@ -129,6 +129,11 @@ def run_title(what: str, names: Mapping[str, str] | None = None, params: str = "
 CONFUSION_NOTE = "cells: trial count (share of its row); colour: share, rows normalised"
 
 
+def confusion_note(counted: str = "trial") -> str:
+    """``CONFUSION_NOTE`` for cells that count ``counted`` (trial, sample, ...)."""
+    return CONFUSION_NOTE.replace("trial", counted, 1)
+
+
 def wrap(text: str, width_in: float, pt: float = 10) -> str:
     """``text`` with each line wrapped to fit ``width_in`` inches at ``pt`` points
     (about 0.55 pt of width per character)."""
@@ -139,12 +144,14 @@ def wrap(text: str, width_in: float, pt: float = 10) -> str:
 
 
 def confusion_figure(matrix: np.ndarray, rows: Sequence[str], columns: Sequence[str] = VERDICTS, title: str = "",
-                     *, ax=None, xlabel: str = "verdict", ylabel: str = "actual outcome", note: bool = True):
+                     *, ax=None, xlabel: str = "verdict", ylabel: str = "actual outcome", note: bool = True,
+                     counted: str = "trial"):
     """A confusion matrix: each cell its count and its share of the row, the colour the
     share (rows normalised: each row sums to 1 over its outcome's trials), the row's
-    trial count beside its label. Rows the actual outcome (or true class), ``columns``
-    the verdict (or predicted class). ``note`` says this under the x label
-    (``CONFUSION_NOTE``; a grid of panels says it once in its title instead). Draws into
+    count beside its label (of ``counted``: trials, or samples of a per-sample
+    classifier). Rows the actual outcome (or true class), ``columns`` the verdict (or
+    predicted class). ``note`` says this under the x label (``confusion_note``; a grid of
+    panels says it once in its title instead). Draws into
     ``ax`` where given (a panel of a larger figure), else into a new figure sized to
     the labels; returns the figure. Every protocol's confusion matrices are drawn by this."""
     matrix = np.asarray(matrix)
@@ -168,7 +175,7 @@ def confusion_figure(matrix: np.ndarray, rows: Sequence[str], columns: Sequence[
     long = many or max(len(str(c)) for c in columns) > 16
     ax.set_xticks(range(len(columns)), columns, rotation=90 if long and len(columns) > 2 else 0)
     ax.set_yticks(range(len(rows)), [f"{r} (n={n})" for r, n in zip(rows, totals)])
-    ax.set_xlabel(xlabel + (f"\n{CONFUSION_NOTE}" if note else ""))
+    ax.set_xlabel(xlabel + (f"\n{confusion_note(counted)}" if note else ""))
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     if fig.axes == [ax]:
@@ -190,7 +197,7 @@ def heatmap_figure(grid: np.ndarray, rows: Sequence, columns: Sequence, row_labe
     ax.set_yticks(range(len(rows)), [f"{r:g}" if isinstance(r, float) else str(r) for r in rows])
     ax.set_xlabel(column_label)
     ax.set_ylabel(row_label)
-    ax.set_title(title)
+    ax.set_title(wrap(title, fig.get_size_inches()[0] - 1.5))
     fig.colorbar(im, ax=ax, label=colorbar_label)
     fig.tight_layout()
     return fig
@@ -216,7 +223,7 @@ def labelled_heatmap(values: np.ndarray, rows: Sequence[str], extent: tuple[floa
                    extent=(x0, x1, len(rows) - 0.5, -0.5))
     ax.set_yticks(range(len(rows)), list(rows))
     ax.set_xlabel(xlabel)
-    ax.set_title(title)
+    ax.set_title(wrap(title, fig.get_size_inches()[0] - 1.5))
     fig.colorbar(im, ax=ax, label=colorbar_label)
     if len(fig.axes) == 2:
         fig.tight_layout()

@@ -321,7 +321,8 @@ def fingerprint_figure(fp: np.ndarray, vectors: Sequence[str] | None = None, dur
     else:
         rows = row_names(vectors) + tuple(f"s{i}" for i in range(fp.shape[0] - n_values(len(vectors))))
     return labelled_heatmap(fp, rows, extent=None if duration is None else (0.0, float(duration)),
-                            xlabel="time (s)" if duration is not None else "sample", colorbar_label="scaled value",
+                            xlabel="time (s)" if duration is not None else "sample",
+                            colorbar_label="dot product, scaled to -1..1 per row (1)",
                             vmin=-1.0, vmax=1.0, cmap="coolwarm", title=title, ax=ax)
 
 
@@ -418,8 +419,8 @@ def rotation_figure(study: RotationStudy, title: str = "", bins: int = 50):
 
     panels = {str(c): {"raw Z": study.raw[:, i], "invariant x": study.invariant[:, i]}
               for i, c in enumerate(study.classes)}
-    return histograms_figure(panels, bins=bins, value_range=(0.0, 1.0), xlabel="per-class accuracy",
-                             ylabel="rotations", title=title)
+    return histograms_figure(panels, bins=bins, value_range=(0.0, 1.0),
+                             xlabel="per-class accuracy (share of samples)", ylabel="rotations (count)", title=title)
 
 
 # ---------------------------------------------------------------------------------------

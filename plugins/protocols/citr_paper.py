@@ -368,7 +368,9 @@ class CITRPaper(Protocol):
                 for c in classes:
                     i = names.index(c)
                     fig = citr_mod.fingerprint_figure(fps[i], feat.vectors_, duration=float(stacks[i][0][-1]),
-                                                      title=f"{gname}: {c} ({items[i][2].meta.get('robot')})")
+                                                      title=f"CITR fingerprint, {gname}: {c} "
+                                                            f"({items[i][2].meta.get('robot')}, one of "
+                                                            f"{names.count(c)} trials)")
                     ctx.tracker.log_figure(fig, f"figures/fingerprint_{gname}_{c}.png")
                     _close(fig)
             # 4. Table II
@@ -383,7 +385,8 @@ class CITRPaper(Protocol):
             if self.figures:
                 from framework.plotting import heatmap_figure
                 fig = heatmap_figure(table, classes, classes, "class", "class",
-                                     title=f"{gname}: mean SSIM of fingerprints (Table II)", vmax=1.0)
+                                     title=f"{gname}: mean SSIM of fingerprints (Table II), {len(items)} trials",
+                                     vmax=1.0, colorbar_label="mean SSIM over trial pairs (1)")
                 ctx.tracker.log_figure(fig, f"figures/table2_{gname}.png")
                 _close(fig)
             # 6a. nearest fingerprint, leave one trial out
@@ -454,7 +457,8 @@ class CITRPaper(Protocol):
             if self.figures:
                 from framework.plotting import heatmap_figure
                 fig = heatmap_figure(table3, conds, conds, "condition", "condition",
-                                     title="mean SSIM across contact angles (Table III)", vmax=1.0)
+                                     title=f"mean SSIM across contact angles (Table III), {len(angles)} trials",
+                                     vmax=1.0, colorbar_label="mean SSIM over trial pairs (1)")
                 ctx.tracker.log_figure(fig, "figures/table3.png")
                 _close(fig)
         ctx.tracker.log_table(["group", "class", "paper class", "raw (as recorded)", "raw mean", "raw std",

@@ -168,11 +168,13 @@ class Identify(Protocol):
         if ctx.figures and tracker.enabled:
             import matplotlib.pyplot as plt
 
-            from framework.plotting import confusion_figure
+            from framework.plotting import confusion_figure, params_text, run_title
 
+            title = run_title(f"{self._names['detector']}, {self.folds}-fold cross-validation", self._names,
+                              params_text(self._detector.get_params()))
+            title += f"\ntrials: {len(trials)}, each predicted once, by the fold that held it out"
             fig = confusion_figure(matrix, classes, columns, xlabel="predicted outcome", ylabel="true outcome",
-                                   title=f"{self._names['detector']} on {self._names['source']}, "
-                                         f"{self.folds}-fold cross-validation")
+                                   title=title)
             tracker.log_figure(fig, "figures/identify_confusion.png")
             plt.close(fig)
         return metrics

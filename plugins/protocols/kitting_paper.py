@@ -342,7 +342,8 @@ class KittingPaper(Protocol):
             panels[f"movement {int(m)}" if m else "all samples"] = {
                 "series": series, "xlabel": "false positive rate", "ylabel": "true positive rate"}
         if panels:
-            fig = lines_figure(panels, f"ROC per movement, {best[0]} {'with' if best[1] else 'without'} norms")
+            fig = lines_figure(panels, f"ROC per movement of the test samples ({int(len(y))}), modalities {best[0]} "
+                                       f"{'with' if best[1] else 'without'} norms", legend="figure")
             ctx.tracker.log_figure(fig, "figures/roc.png")
             plt.close(fig)
 

@@ -378,10 +378,13 @@ class SoftbotPaper(Protocol):
     def _figures(self, ctx, ref, best, classes, conf, rocs, test, test_x) -> None:
         import matplotlib.pyplot as plt
 
-        from framework.plotting import confusion_figure, lines_figure
+        from framework.plotting import confusion_figure, lines_figure, run_title
 
-        fig = confusion_figure(conf, classes, classes, f"Table II: {self.reference}, held-out trials",
-                               xlabel="output", ylabel="true class")
+        where = {"task": self._task.plugin_name, "robot": self._robot.plugin_name,
+                 "backend": self._backend.plugin_name}
+        held = f"held-out: {len(test_x)} trials, {int(conf.sum())} samples"
+        fig = confusion_figure(conf, classes, classes, run_title(f"Table II: {self.reference}", where) + f"\n{held}",
+                               xlabel="output", ylabel="true class", counted="sample")
         ctx.tracker.log_figure(fig, "figures/table2.png")
         plt.close(fig)
         h = ref.history_
@@ -393,7 +396,8 @@ class SoftbotPaper(Protocol):
         if rocs:
             panels["force network ROC (held-out)"] = {"series": rocs, "xlabel": "false positive rate",
                                                       "ylabel": "true positive rate"}
-        fig = lines_figure(panels, f"Fig. 6: {self.reference}")
+        fig = lines_figure(panels, run_title(f"Fig. 6: {self.reference}, training curves and ROC", where)
+                           + f"\naccuracy per sample; ROC on the {held}")
         ctx.tracker.log_figure(fig, "figures/fig6.png")
         plt.close(fig)
         # Fig. 7/8: the first push of the first held-out trial with one, 2 s either side
@@ -410,14 +414,15 @@ class SoftbotPaper(Protocol):
             ticks = (list(range(len(classes))), classes)
             panels = {
                 "motor torques": {"series": {f"joint {j + 1}": (t, tau[:, j] - tau[0, j]) for j in range(tau.shape[1])},
-                                  "xlabel": "time (s)", "ylabel": "torque - start (N m)"},
+                                  "xlabel": "time (s)", "ylabel": "torque − torque at start (N·m)"},
                 "applied force": {"series": {"|push|": (t, force)}, "xlabel": "time (s)", "ylabel": "force (N)"},
                 "classes": {"series": {"true": (t, np.asarray(x.sample_labels)[lo:hi]),
                                        "output": (t, ref.predict(x)[lo:hi]),
                                        "output, heuristics": (t, best.predict(x)[lo:hi])},
                             "xlabel": "time (s)", "ylabel": "class", "step": True, "yticks": ticks},
             }
-            fig = lines_figure(panels, "Fig. 7/8: a push", ncols=1, panel_size=(8.0, 2.4))
+            fig = lines_figure(panels, run_title(f"Fig. 7/8: the first push of a held-out trial, {self.reference}",
+                                                 where) + ", 2 s either side", ncols=1, panel_size=(8.0, 2.6))
             ctx.tracker.log_figure(fig, "figures/fig7.png")
             plt.close(fig)
             break
@@ -486,20 +491,30 @@ class SoftbotPaper(Protocol):
 
         from framework.plotting import lines_figure
 
-        t_off, series_d, series_p, series_c = 0.0, {}, {}, {}
-        for i, r in enumerate(res):
+        from framework.plotting import run_title
+
+        # the goals one after another on one time axis, one line per panel (a gap between goals)
+        t_off, ts, dist, pushed, decided, n = 0.0, [], [], [], [], 0
+        for r in res:
             L = r["log"]
             if not len(L["t"]):
                 continue
             t = L["t"] + t_off
-            series_d[f"goal {i + 1}"] = (t, np.linalg.norm(L["position"] - r["goal"], axis=1) * 1e3)
-            series_p[f"goal {i + 1}"] = (t, L["pushed"])
-            series_c[f"goal {i + 1}"] = (t, L["decided"])
-            t_off = t[-1] + 1.0 / 25.0
-        panels = {"distance to the goal": {"series": series_d, "xlabel": "time (s)", "ylabel": "distance (mm)"},
-                  "operator's push": {"series": series_p, "xlabel": "time (s)", "ylabel": "class", "step": True},
-                  "classifier output": {"series": series_c, "xlabel": "time (s)", "ylabel": "class", "step": True}}
-        fig = lines_figure(panels, f"online lead-through ({name})", ncols=1, panel_size=(8.0, 2.2))
+            ts += [t, [np.nan]]
+            dist += [np.linalg.norm(L["position"] - r["goal"], axis=1) * 1e3, [np.nan]]
+            pushed += [L["pushed"], [np.nan]]
+            decided += [L["decided"], [np.nan]]
+            t_off, n = t[-1] + 1.0 / 25.0, n + 1
+        t = np.concatenate(ts)
+        panels = {"distance to the current goal": {"series": {"distance": (t, np.concatenate(dist))},
+                                                   "xlabel": "time (s)", "ylabel": "distance (mm)"},
+                  "operator's push": {"series": {"push": (t, np.concatenate(pushed))}, "xlabel": "time (s)",
+                                      "ylabel": "class (0: none)", "step": True},
+                  "classifier output": {"series": {"output": (t, np.concatenate(decided))}, "xlabel": "time (s)",
+                                        "ylabel": "class (0: none)", "step": True}}
+        fig = lines_figure(panels, run_title("online lead-through", {"task": self._task.plugin_name, "robot": name,
+                                                                     "backend": self._backend.plugin_name})
+                           + f"\n{n} goals one after another", ncols=1, panel_size=(8.0, 2.4))
         ctx.tracker.log_figure(fig, f"figures/online_{name}.png")
         plt.close(fig)
 

@@ -97,7 +97,7 @@ class TPEMPaper(Protocol):
     def run(self, ctx) -> dict[str, float]:
         import matplotlib.pyplot as plt
 
-        from framework.plotting import hose_figure
+        from framework.plotting import hose_figure, params_text, run_title
 
         metrics: dict[str, float] = {}
         self.rows: list[dict[str, Any]] = []
@@ -169,7 +169,12 @@ class TPEMPaper(Protocol):
             if dname == "tpem":
                 ok = next((x for x in test_x if is_success(x.label)), None)
                 bad = next((x for x in test_x if not is_success(x.label)), None)
-                fig = hose_figure(det, [x for x in (ok, bad) if x is not None], title=f"TPEM hose, {tname}")
+                fig = hose_figure(det, [x for x in (ok, bad) if x is not None],
+                                  n_train=len(trials[(tname, "train")]),
+                                  title=run_title("TPEM hose", self._where(tname), params_text(det.get_params(),
+                                                                                                ("k", "l", "align")),
+                                                  self._counts(trials, tname, "train"),
+                                                  self._counts(trials, tname, "test")))
                 ctx.tracker.log_figure(fig, f"figures/hose_{tname}.png")
                 plt.close(fig)
                 self._fig2(ctx, tname, det, [x for x in test_x if is_success(x.label)], metrics)
@@ -191,9 +196,14 @@ class TPEMPaper(Protocol):
         scores = [det.score(x) for x in nominal_x]
         grid = np.array([[np.mean([persistent(s > k, l).any() for s in scores]) for l in self.l_grid]
                          for k in self.k_grid])
-        fig = heatmap_figure(100 * grid, self.k_grid, self.l_grid, "k (z-score threshold)",
-                             "l (samples over threshold in a row)",
-                             f"TPEM false alarms on successful trials, {tname} (%)", fmt="{:.0f}", vmax=100)
+        from framework.plotting import run_title
+
+        fig = heatmap_figure(100 * grid, self.k_grid, self.l_grid, "k (z-score threshold, |z| = |x − µ| / σ)",
+                             "l (samples over k in a row)",
+                             run_title("TPEM false alarms over k × l (Fig. 2)", self._where(tname),
+                                       test={"success": len(nominal_x)})
+                             + ", rescored without refitting", fmt="{:.0f}", vmax=100,
+                             colorbar_label=f"false alarms (% of the {len(nominal_x)} successful test trials)")
         ctx.tracker.log_figure(fig, f"figures/fig2_false_alarms_{tname}.png")
         plt.close(fig)
         buf = io.StringIO()
@@ -206,22 +216,39 @@ class TPEMPaper(Protocol):
     def _fig6(self, ctx, matrices) -> None:
         import matplotlib.pyplot as plt
 
-        from framework.plotting import confusion_figure
+        from framework.plotting import CONFUSION_NOTE, confusion_figure, params_text, wrap
 
         tasks, dets = list(self._tasks), list(self._detectors)
-        fig, axes = plt.subplots(len(tasks), len(dets), figsize=(2.6 * len(dets), 0.5 * 4 * len(tasks) + 1),
+        rows = max(len(matrices[(t, dets[0])][1]) for t in tasks)
+        fig, axes = plt.subplots(len(tasks), len(dets), figsize=(2.3 * len(dets) + 1.6, (0.45 * rows + 1.0) * len(tasks) + 1.4),
                                  squeeze=False)
         for i, t in enumerate(tasks):
             for j, d in enumerate(dets):
                 m, outcomes = matrices[(t, d)]
-                confusion_figure(m, outcomes, ("ok", "fail"), f"{d} / {t}", ax=axes[i][j], xlabel="", ylabel="")
-                axes[i][j].title.set_fontsize(8)
+                confusion_figure(m, outcomes, ("ok", "fail"), f"{d}, {t}", ax=axes[i][j], xlabel="", ylabel="",
+                                 note=False)
                 if j:
                     axes[i][j].set_yticklabels([])
-        fig.suptitle("Confusion matrices: actual state x verdict (Fig. 6)")
+        tpem = self._detectors.get("tpem")
+        fig.suptitle(wrap("Confusion matrices (Fig. 6): actual outcome (n: test trials) × verdict (ok | fail), "
+                          f"{self._robot.plugin_name} on {self._backend.plugin_name}"
+                          + (f"; tpem {params_text(tpem.get_params(), ('k', 'l'))}" if tpem is not None else "")
+                          + f"\n{CONFUSION_NOTE}", fig.get_size_inches()[0] - 0.3, 11))
         fig.tight_layout()
         ctx.tracker.log_figure(fig, "figures/fig6_confusion_matrices.png")
         plt.close(fig)
+
+    def _where(self, tname: str) -> dict:
+        """The task, robot and backend of a figure's title."""
+        return {"task": tname, "robot": self._robot.plugin_name, "backend": self._backend.plugin_name}
+
+    @staticmethod
+    def _counts(trials, tname: str, split: str) -> dict:
+        """{outcome: count} of a task's trials of ``split`` (those judged: achieved)."""
+        out: dict = {}
+        for t in trials[(tname, split)]:
+            out[t.label] = out.get(t.label, 0) + 1
+        return out
 
     def _table_csv(self) -> str:
         buf = io.StringIO()

@@ -27,7 +27,7 @@ def matrix_csv(M, labels) -> str:
 
 def loo_errors(rows, dims, classifiers):
     """Fig. 7: cross-validation error against the PCA dimension, per classifier."""
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.4), sharey=True)
     for ax, proto, title in ((axes[0], "loo_accuracy_mechanism", "specific mechanism (leave one out)"),
                              (axes[1], "loo_accuracy_class_unseen", "class of an unseen mechanism")):
         for c in classifiers:
@@ -36,7 +36,7 @@ def loo_errors(rows, dims, classifiers):
         ax.set_xlabel("PCA dimension")
         ax.set_title(title)
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("cross-validation error")
+    axes[0].set_ylabel("cross-validation error (share of openings)")
     axes[0].legend()
     fig.tight_layout()
     return fig
@@ -48,10 +48,11 @@ def pca_scatter(Z, cls, ratio):
     for c in sorted(set(cls)):
         m = cls == c
         ax.scatter(Z[m, 0], Z[m, 1], s=12, label=c, alpha=0.7)
-    ax.set_xlabel(f"PC 1 ({100 * ratio[0]:.0f} %)")
-    ax.set_ylabel(f"PC 2 ({100 * ratio[1]:.0f} %)")
+    ax.set_xlabel(f"PC 1 (N; {100 * ratio[0]:.0f} % of the variance)")
+    ax.set_ylabel(f"PC 2 (N; {100 * ratio[1]:.0f} % of the variance)")
     ax.legend()
-    ax.set_title("haptic interaction vectors, first two principal components")
+    ax.set_title(f"haptic interaction vectors (tangential force per angle bin),\n"
+                 f"first two principal components, {len(cls)} openings")
     fig.tight_layout()
     return fig
 
@@ -89,13 +90,15 @@ def forces(vecs):
             deg = np.arange(F.shape[1]) * bin_deg
             with np.errstate(invalid="ignore"):
                 mu, sd = np.nanmean(F, 0), np.nanstd(F, 0)
-            line, = ax.plot(deg, mu, lw=1, label=mech[:24])
+            line, = ax.plot(deg, mu, lw=1, label=f"{mech[:24]} (n={len(rows)})")
             ax.fill_between(deg, mu - sd, mu + sd, color=line.get_color(), alpha=0.15)
         ax.set_title(c)
         ax.set_xlabel("opening angle (deg)")
         ax.grid(alpha=0.3)
         if len(by_mech) <= 8:
-            ax.legend(fontsize=6)
+            ax.legend()
+        else:
+            ax.text(0.98, 0.95, f"{len(by_mech)} mechanisms", transform=ax.transAxes, ha="right", va="top")
     axes[0][0].set_ylabel("tangential force (N), mean +- sigma")
     fig.tight_layout()
     return fig
@@ -114,6 +117,6 @@ def max_force_10deg(vecs):
     ax.boxplot(data)
     ax.set_xticks(range(1, len(classes) + 1), classes)
     ax.set_ylabel("maximum tangential force over 0-10 deg (N)")
-    ax.set_title("force to open by 10 degrees")
+    ax.set_title(f"force to open by 10 degrees, {sum(len(d) for d in data)} openings")
     fig.tight_layout()
     return fig
