@@ -362,3 +362,17 @@ def test_cli_simulated_paper_small(cli):
     for op in ("1", "2"):
         n, detected = int(rows[("const_threshold", "locked", op)][3]), int(rows[("const_threshold", "locked", op)][4])
         assert n == 2 and detected == 2
+
+
+def test_table1_detection_times_alarms_by_the_one_rule_of_the_evaluation():
+    from plugins.protocols.door_paper.table1 import detection
+
+    t = np.arange(10) * 0.1
+    force = np.arange(10) * 2.0  # N
+    early = detection(t, force, np.array([0, 0, 1, 0, 0, 0, 0, 1, 1, 0]), onset=0.5)
+    assert early["early"] and not early["detected"] and np.isnan(early["latency"])
+    late = detection(t, force, np.array([0, 0, 0, 0, 0, 0, 0, 1, 1, 0]), onset=0.5)
+    assert late["detected"] and not late["early"]
+    assert np.isclose(late["latency"], 0.2) and np.isclose(late["excess"], 14.0 - 10.0)
+    none = detection(t, force, np.zeros(10), onset=0.5)
+    assert not none["detected"] and not none["early"]
