@@ -114,7 +114,7 @@ def run_title(what: str, names: Mapping[str, str] | None = None, params: str = "
     names = {k: v for k, v in dict(names or {}).items() if v and v != "-"}
     head = what + (f" ({params})" if params else "")
     if names.get("dataset"):
-        head += f", recorded dataset {names['dataset']}"
+        head += f", dataset {names['dataset']}"
     else:
         task = names.get("task") or names.get("source")
         if task:
@@ -136,10 +136,10 @@ def confusion_note(counted: str = "trial") -> str:
 
 def wrap(text: str, width_in: float, pt: float = 10) -> str:
     """``text`` with each line wrapped to fit ``width_in`` inches at ``pt`` points
-    (about 0.55 pt of width per character)."""
+    (about 0.6 pt of width per character)."""
     import textwrap
 
-    chars = max(20, int(width_in * 72 / (0.55 * pt)))
+    chars = max(20, int(width_in * 72 / (0.6 * pt)))
     return "\n".join(textwrap.fill(line, chars, break_on_hyphens=False) for line in str(text).split("\n"))
 
 

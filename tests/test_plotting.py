@@ -132,4 +132,4 @@ def test_run_title_says_what_was_run():
     assert title == ("tpem (k=4, l=20), peg task, franka on pybullet\n"
                      "trials: train 20 success; test 20 (10 success, 10 blocked)")
     assert run_title("forest", {"task": "rec", "robot": "recorded", "backend": "-", "dataset": "rec"}) == \
-        "forest, recorded dataset rec"
+        "forest, dataset rec"

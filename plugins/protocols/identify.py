@@ -170,7 +170,8 @@ class Identify(Protocol):
 
             from framework.plotting import confusion_figure, params_text, run_title
 
-            title = run_title(f"{self._names['detector']}, {self.folds}-fold cross-validation", self._names,
+            where = self._names if "robot" in self._names else {"dataset": self._names["source"]}
+            title = run_title(f"{self._names['detector']}, {self.folds}-fold cross-validation", where,
                               params_text(self._detector.get_params()))
             title += f"\ntrials: {len(trials)}, each predicted once, by the fold that held it out"
             fig = confusion_figure(matrix, classes, columns, xlabel="predicted outcome", ylabel="true outcome",

@@ -364,7 +364,9 @@ class SoftbotPaper(Protocol):
                                    "lag_median_s", "lag_p90_s", "missed", "false_push_rate"], hrows,
                              "results/heuristics.csv")
         if self.figures and ctx.figures:
-            self._figures(ctx, ref, best, classes, conf, rocs, test, test_x)
+            counts = np.zeros((len(classes), len(classes)), int)  # Table II's samples, not its shares
+            np.add.at(counts, (np.asarray(y, int), np.asarray(p, int)), 1)
+            self._figures(ctx, ref, best, classes, counts, rocs, test, test_x)
         # -- online lead-through
         if self.online:
             metrics.update(self._online(ctx, self._robot, best, feature, self.online["points"], playback=True))
@@ -421,8 +423,8 @@ class SoftbotPaper(Protocol):
                                        "output, heuristics": (t, best.predict(x)[lo:hi])},
                             "xlabel": "time (s)", "ylabel": "class", "step": True, "yticks": ticks},
             }
-            fig = lines_figure(panels, run_title(f"Fig. 7/8: the first push of a held-out trial, {self.reference}",
-                                                 where) + ", 2 s either side", ncols=1, panel_size=(8.0, 2.6))
+            fig = lines_figure(panels, run_title(f"Fig. 7/8: a held-out trial's first push ± 2 s, {self.reference}",
+                                                 where), ncols=1, panel_size=(8.0, 2.6))
             ctx.tracker.log_figure(fig, "figures/fig7.png")
             plt.close(fig)
             break
@@ -481,12 +483,12 @@ class SoftbotPaper(Protocol):
             ctx.tracker.log_table(["robot", "what", "index", "x", "y", "z", "distance_m", "time_s", "refusals"],
                                       rows, f"results/online_{name}.csv")
             if self.figures and ctx.figures and res:
-                self._online_figure(ctx, res, name)
+                self._online_figure(ctx, res, name, list(getattr(classifier, "classes_", [])))
         finally:
             sim.close()
         return out
 
-    def _online_figure(self, ctx, res, name) -> None:
+    def _online_figure(self, ctx, res, name, classes=()) -> None:
         import matplotlib.pyplot as plt
 
         from framework.plotting import lines_figure
@@ -506,12 +508,13 @@ class SoftbotPaper(Protocol):
             decided += [L["decided"], [np.nan]]
             t_off, n = t[-1] + 1.0 / 25.0, n + 1
         t = np.concatenate(ts)
+        ticks = (list(range(len(classes))), [str(c) for c in classes]) if len(classes) else None
         panels = {"distance to the current goal": {"series": {"distance": (t, np.concatenate(dist))},
                                                    "xlabel": "time (s)", "ylabel": "distance (mm)"},
                   "operator's push": {"series": {"push": (t, np.concatenate(pushed))}, "xlabel": "time (s)",
-                                      "ylabel": "class (0: none)", "step": True},
+                                      "ylabel": "class", "step": True, "yticks": ticks},
                   "classifier output": {"series": {"output": (t, np.concatenate(decided))}, "xlabel": "time (s)",
-                                        "ylabel": "class (0: none)", "step": True}}
+                                        "ylabel": "class", "step": True, "yticks": ticks}}
         fig = lines_figure(panels, run_title("online lead-through", {"task": self._task.plugin_name, "robot": name,
                                                                      "backend": self._backend.plugin_name})
                            + f"\n{n} goals one after another", ncols=1, panel_size=(8.0, 2.4))

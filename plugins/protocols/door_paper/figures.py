@@ -99,7 +99,9 @@ def forces(vecs):
             ax.legend()
         else:
             ax.text(0.98, 0.95, f"{len(by_mech)} mechanisms", transform=ax.transAxes, ha="right", va="top")
-    axes[0][0].set_ylabel("tangential force (N), mean +- sigma")
+    axes[0][0].set_ylabel("tangential force (N), mean ± σ")
+    fig.suptitle(f"tangential force against the opening angle (Figs. 1, 4, 5): {len(vecs)} openings, "
+                 "mean ± σ per mechanism (n: its openings)")
     fig.tight_layout()
     return fig
 
