@@ -3,8 +3,9 @@
 Per task (Franka; ``peg``, ``key``, ``screw``): 20 successful training trials (plus 20
 failed ones for the supervised SVM, which the paper trains on both), and 20 test trials
 per state. Every detector judges the same cached trials. Logged: per task x detector the
-confusion matrix (states x verdict), missed-failure and false-alarm rates and detection
-latency; one combined table (``results/tpem_paper.csv``); figures like the paper's Fig. 6
+confusion matrix (states x verdict), missed-failure and false-alarm rates, the failed
+trials alarmed before their onset and the detection latency over the alarms at or after
+onset (framework.evaluation); one combined table (``results/tpem_paper.csv``); figures like the paper's Fig. 6
 (confusion matrices of TPEM and the baselines), Figs. 4-5 (TPEM's hose per task with a
 successful and a failed trial) and Fig. 2 (TPEM's false alarms on successful trials over
 k x l, by rescoring the fitted model; ``experiment=tpem_fig2`` runs the same grid as a
@@ -96,7 +97,7 @@ class TPEMPaper(Protocol):
     def run(self, ctx) -> dict[str, float]:
         import matplotlib.pyplot as plt
 
-        from framework.plotting import hose_figure
+        from framework.plotting import hose_figure, params_text, run_title
 
         metrics: dict[str, float] = {}
         self.rows: list[dict[str, Any]] = []
@@ -161,14 +162,19 @@ class TPEMPaper(Protocol):
                    "paper_missed_failures": PAPER.get((tname, dname, "missed_failures")),
                    "paper_false_alarms": PAPER.get((tname, dname, "false_alarms"))}
             self.rows.append(row)
-            for key in ("missed_failures", "false_alarms", "latency_median"):
+            for key in ("missed_failures", "false_alarms", "alarms_before_onset", "latency_median"):
                 if key in m:
                     metrics[f"{tname}.{dname}.{key}"] = m[key]
             ctx.tracker.log_text(evaluation.format_confusion(matrix, outcomes), f"results/{tname}/{dname}_confusion.txt")
             if dname == "tpem":
                 ok = next((x for x in test_x if is_success(x.label)), None)
                 bad = next((x for x in test_x if not is_success(x.label)), None)
-                fig = hose_figure(det, [x for x in (ok, bad) if x is not None], title=f"TPEM hose, {tname}")
+                fig = hose_figure(det, [x for x in (ok, bad) if x is not None],
+                                  n_train=len(trials[(tname, "train")]),
+                                  title=run_title("TPEM hose", self._where(tname), params_text(det.get_params(),
+                                                                                                ("k", "l", "align")),
+                                                  self._counts(trials, tname, "train"),
+                                                  self._counts(trials, tname, "test")))
                 ctx.tracker.log_figure(fig, f"figures/hose_{tname}.png")
                 plt.close(fig)
                 self._fig2(ctx, tname, det, [x for x in test_x if is_success(x.label)], metrics)
@@ -190,9 +196,14 @@ class TPEMPaper(Protocol):
         scores = [det.score(x) for x in nominal_x]
         grid = np.array([[np.mean([persistent(s > k, l).any() for s in scores]) for l in self.l_grid]
                          for k in self.k_grid])
-        fig = heatmap_figure(100 * grid, self.k_grid, self.l_grid, "k (z-score threshold)",
-                             "l (samples over threshold in a row)",
-                             f"TPEM false alarms on successful trials, {tname} (%)", fmt="{:.0f}", vmax=100)
+        from framework.plotting import run_title
+
+        fig = heatmap_figure(100 * grid, self.k_grid, self.l_grid, "k (z-score threshold, |z| = |x − µ| / σ)",
+                             "l (samples over k in a row)",
+                             run_title("TPEM false alarms over k × l (Fig. 2)", self._where(tname),
+                                       test={"success": len(nominal_x)})
+                             + ", rescored without refitting", fmt="{:.0f}", vmax=100,
+                             colorbar_label=f"false alarms (% of the {len(nominal_x)} successful test trials)")
         ctx.tracker.log_figure(fig, f"figures/fig2_false_alarms_{tname}.png")
         plt.close(fig)
         buf = io.StringIO()
@@ -205,26 +216,44 @@ class TPEMPaper(Protocol):
     def _fig6(self, ctx, matrices) -> None:
         import matplotlib.pyplot as plt
 
-        from framework.plotting import confusion_figure
+        from framework.plotting import CONFUSION_NOTE, confusion_figure, params_text, wrap
 
         tasks, dets = list(self._tasks), list(self._detectors)
-        fig, axes = plt.subplots(len(tasks), len(dets), figsize=(2.6 * len(dets), 0.5 * 4 * len(tasks) + 1),
+        rows = max(len(matrices[(t, dets[0])][1]) for t in tasks)
+        fig, axes = plt.subplots(len(tasks), len(dets), figsize=(2.3 * len(dets) + 1.6, (0.45 * rows + 1.0) * len(tasks) + 1.4),
                                  squeeze=False)
         for i, t in enumerate(tasks):
             for j, d in enumerate(dets):
                 m, outcomes = matrices[(t, d)]
-                confusion_figure(m, outcomes, ("ok", "fail"), f"{d} / {t}", ax=axes[i][j], xlabel="", ylabel="")
-                axes[i][j].title.set_fontsize(8)
+                confusion_figure(m, outcomes, ("ok", "fail"), f"{d}, {t}", ax=axes[i][j], xlabel="", ylabel="",
+                                 note=False)
                 if j:
                     axes[i][j].set_yticklabels([])
-        fig.suptitle("Confusion matrices: actual state x verdict (Fig. 6)")
+        tpem = self._detectors.get("tpem")
+        fig.suptitle(wrap("Confusion matrices (Fig. 6): actual outcome (n: test trials) × verdict (ok | fail), "
+                          f"{self._robot.plugin_name} on {self._backend.plugin_name}"
+                          + (f"; tpem {params_text(tpem.get_params(), ('k', 'l'))}" if tpem is not None else "")
+                          + f"\n{CONFUSION_NOTE}", fig.get_size_inches()[0] - 0.3, 11))
         fig.tight_layout()
         ctx.tracker.log_figure(fig, "figures/fig6_confusion_matrices.png")
         plt.close(fig)
 
+    def _where(self, tname: str) -> dict:
+        """The task, robot and backend of a figure's title."""
+        return {"task": tname, "robot": self._robot.plugin_name, "backend": self._backend.plugin_name}
+
+    @staticmethod
+    def _counts(trials, tname: str, split: str) -> dict:
+        """{outcome: count} of a task's trials of ``split`` (those judged: achieved)."""
+        out: dict = {}
+        for t in trials[(tname, split)]:
+            out[t.label] = out.get(t.label, 0) + 1
+        return out
+
     def _table_csv(self) -> str:
         buf = io.StringIO()
-        keys = ["task", "detector", "missed_failures", "false_alarms", "latency_median", "accuracy",
+        keys = ["task", "detector", "missed_failures", "false_alarms", "alarms_before_onset", "latency_median",
+                "latency_trials", "accuracy",
                 "n_failed", "n_successful", "fit_s", "paper_missed_failures", "paper_false_alarms"]
         w = csv.DictWriter(buf, fieldnames=keys, extrasaction="ignore")
         w.writeheader()
@@ -235,13 +264,17 @@ class TPEMPaper(Protocol):
         def pct(v):
             return "   -  " if v is None or v != v else f"{100 * v:5.1f}%"
         lines = ["", "TPEM paper protocol (ours | paper)",
-                 f"{'task':<7}{'detector':<13}{'missed failures':>22}{'false alarms':>22}{'latency':>10}"]
+                 f"{'task':<7}{'detector':<13}{'missed failures':>22}{'false alarms':>22}{'before onset':>14}"
+                 f"{'latency':>10}"]
         for r in self.rows:
             lat = r.get("latency_median")
             lines.append(f"{r['task']:<7}{r['detector']:<13}"
                          f"{pct(r.get('missed_failures')):>12} | {pct(r['paper_missed_failures']):>6}"
                          f"{pct(r.get('false_alarms')):>12} | {pct(r['paper_false_alarms']):>6}"
+                         f"{pct(r.get('alarms_before_onset')):>14}"
                          f"{'' if lat is None else f'{lat:8.3f} s':>10}")
+        lines.append("before onset: failed trials whose first alarm came before the anomaly began (a false alarm "
+                     "of a kind); latency: median s from onset over the alarms at or after onset")
         if "screw.first_turn_share_of_successes" in metrics:
             lines.append(f"screw: thread found on the first revolution in "
                          f"{100 * metrics['screw.first_turn_share_of_successes']:.0f} % of successful test trials "

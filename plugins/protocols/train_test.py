@@ -1,7 +1,8 @@
 """The plain protocol (``protocol=train_test``, the default): fit the feature and the
 detector on the training trials, judge every test trial, log the confusion matrix
-(actual outcome x verdict), the missed-failure and false-alarm rates, the latency from
-onset to first alarm, one row per test trial, the figures and the fitted model.
+(actual outcome x verdict), the missed-failure and false-alarm rates, the failed trials
+alarmed before their anomaly's onset, the latency from onset to first alarm (over alarms
+at or after onset), one row per test trial, the figures and the fitted model.
 
 Trials are simulated by the ``task`` on the ``robot`` and ``backend`` (cached by config
 and seed), or read by a ``dataset``. Parameters: ``train`` and ``test``, outcome ->
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import io
+from collections import Counter
 
 from tqdm.auto import tqdm
 
@@ -98,23 +100,28 @@ class TrainTest(Protocol):
         tracker.log_text(evaluation.format_confusion(self._matrix, source.outcomes), "results/confusion.txt")
         tracker.log_model(detector, feature)
         if ctx.figures and tracker.enabled:
-            self._log_figures(tracker, test_x)
+            self._log_figures(tracker, [tr.label for tr in train], test_x)
         return metrics
 
-    def _log_figures(self, tracker, test_x) -> None:
+    def _log_figures(self, tracker, train_labels, test_x) -> None:
         import matplotlib.pyplot as plt
 
-        from framework.plotting import confusion_figure, hose_figure
+        from framework.plotting import confusion_figure, hose_figure, params_text, run_title
 
-        names = self._names
-        fig = confusion_figure(self._matrix, self._source.outcomes, title=f"{names['detector']} on {names['task']}")
+        names, detector = self._names, self._detector
+        params = params_text(detector.get_params(), ("k", "l") if hasattr(detector, "hose") else None)
+        train_counts = dict(Counter(train_labels))
+        test_counts = dict(Counter(r.label for r in self._results))
+        fig = confusion_figure(self._matrix, self._source.outcomes,
+                               title=run_title(names["detector"], names, params, train_counts, test_counts))
         tracker.log_figure(fig, "figures/confusion_matrix.png")
         plt.close(fig)
-        if hasattr(self._detector, "hose"):
+        if hasattr(detector, "hose"):
             ok = next((x for x in test_x if is_success(x.label)), None)
             bad = next((x for x in test_x if not is_success(x.label)), None)
             examples = [x for x in (ok, bad) if x is not None]
-            fig = hose_figure(self._detector, examples, title=f"{names['detector']} hose on {names['task']}")
+            fig = hose_figure(detector, examples, n_train=len(train_labels),
+                              title=run_title(f"{names['detector']} hose", names, params, train_counts, test_counts))
             tracker.log_figure(fig, "figures/hose.png")
             plt.close(fig)
 
@@ -146,9 +153,16 @@ class TrainTest(Protocol):
             "   (successful executions judged failed)",
             *(f"undefined        {line}" for line in getattr(self, "_undefined", [])),
         ]
-        if "latency_median" in metrics:
-            lines.append(f"latency          onset to first alarm: median {metrics['latency_median']:.3f} s, "
-                         f"mean {metrics['latency_mean']:.3f} s, max {metrics['latency_max']:.3f} s")
+        if "alarms_before_onset_count" in metrics:
+            n_early, n_lat = int(metrics["alarms_before_onset_count"]), int(metrics["latency_trials"])
+            n_timed = sum(not r.success and r.onset is not None for r in self._results)
+            lines.append(f"before onset     {_pct(n_early, n_timed, 'failed')}"
+                         "   (failed executions whose first alarm came before the anomaly began: "
+                         "a false alarm of a kind, no latency)")
+            if "latency_median" in metrics:
+                lines.append(f"latency          onset to first alarm: median {metrics['latency_median']:.3f} s, "
+                             f"mean {metrics['latency_mean']:.3f} s, max {metrics['latency_max']:.3f} s "
+                             f"(over the {n_lat} alarm{'s' if n_lat != 1 else ''} at or after onset)")
         return "\n".join(lines)
 
 
