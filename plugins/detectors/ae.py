@@ -13,12 +13,13 @@ standard deviations (plugins/detectors/windows.py).
 Defaults are small (32 → 4 → 32 units, 30 epochs) so that the conformance checks run in
 seconds on one core; the kitting paper's layer widths are not among the project's facts,
 so none are claimed here. Training runs in torch on one CPU thread (seeded, repeatable);
-scoring runs the trained weights in numpy (float64), one window at a time.
+scoring runs the trained weights (float64) through a compiled kernel over a batch of
+windows (plugins/detectors/window_kernels.py), each window by the same per-window
+function, so a window scores the same alone (the monitor) or in a batch.
 """
 from __future__ import annotations
 
-import numpy as np
-
+from plugins.detectors import window_kernels
 from plugins.detectors.lstm_vae import TORCH_RULES, TorchWindowDetector
 from plugins.detectors.windows import THRESHOLD_RULES, WINDOW_RULES
 
@@ -59,6 +60,7 @@ class AEDetector(TorchWindowDetector):
     """
 
     param_rules = {**WINDOW_RULES, **THRESHOLD_RULES, **TORCH_RULES}
+    _batch_invariant = True  # one compiled per-window function, whatever the batch (window_kernels.py)
 
     def __init__(self, period: float = 0.05, window: int = 10, hidden: int = 32, latent: int = 4,
                  epochs: int = 30, batch_size: int = 64, learning_rate: float = 1e-3, quantile: float = 1.0,
@@ -71,11 +73,5 @@ class AEDetector(TorchWindowDetector):
     def _fuse(self, weights: dict) -> dict:
         return {k.replace(".weight", ".WT"): (v.T.copy() if k.endswith(".weight") else v) for k, v in weights.items()}
 
-    @staticmethod
-    def _score_fused(fused: dict, x: np.ndarray) -> float:
-        v = x.reshape(-1)
-        h = np.tanh(v @ fused["enc1.WT"] + fused["enc1.bias"])
-        h = np.tanh(h @ fused["enc2.WT"] + fused["enc2.bias"])
-        h = np.tanh(h @ fused["dec1.WT"] + fused["dec1.bias"])
-        r = h @ fused["out.WT"] + fused["out.bias"]
-        return float(np.mean((r - v) ** 2))
+    def _score_windows(self, W):
+        return window_kernels.ae_scores(self.fused_, W)

@@ -29,7 +29,9 @@ Windows of 10 samples at 50 ms, as for the other window baselines. Units: the in
 standardised (dimensionless); the energy is a negative log density of z (nats).
 
 Training runs in torch on one CPU thread (seeded, repeatable); scoring runs the trained
-weights in numpy (float64), one window at a time.
+weights (float64) through compiled kernels over a batch of windows
+(plugins/detectors/window_kernels.py: z, then the sample energy), each window by the same
+per-window function, so a window scores the same alone (the monitor) or in a batch.
 """
 from __future__ import annotations
 
@@ -37,6 +39,7 @@ import numpy as np
 
 from framework.errors import ConfigError
 from framework.params import in_range, integer_at_least, non_negative, positive
+from plugins.detectors import window_kernels
 from plugins.detectors.lstm_vae import LOG_2PI, TORCH_RULES, TorchWindowDetector
 from plugins.detectors.windows import THRESHOLD_RULES, WINDOW_RULES
 
@@ -177,25 +180,33 @@ class DAGMMBase(TorchWindowDetector):
     """Shared by dagmm and lstm_dagmm: after training, the mixture over every nominal
     training window's z (``mixture_``), and the score = sample energy of z. A subclass
     gives ``_module`` (a torch module with ``loss(x, gen)`` and ``forward(x) -> (x', z)``),
-    ``_fuse`` and ``_z(fused, x) -> z`` (numpy, one standardised window x (T, f))."""
+    ``_fuse`` and ``_z_batch(fused, W) -> Z`` (M, d) of standardised windows W (M, T, f)
+    (a compiled kernel of window_kernels.py)."""
+
+    _batch_invariant = True  # compiled per-window arithmetic, whatever the batch (window_kernels.py)
 
     @staticmethod
-    def _z(fused: dict, x: np.ndarray) -> np.ndarray:
+    def _z_batch(fused: dict, W: np.ndarray) -> np.ndarray:
         raise NotImplementedError
+
+    @classmethod
+    def _z(cls, fused: dict, x: np.ndarray) -> np.ndarray:
+        """z (d,) of one standardised window x (T, f)."""
+        return cls._z_batch(fused, np.asarray(x, float)[None])[0]
 
     def _fit_windows(self, W, y, seqs):
         super()._fit_windows(W, y, seqs)
-        Z = np.array([self._z(self.fused_, x) for x in W])
+        Z = self._z_batch(self.fused_, W)
         if not np.isfinite(Z).all():
             raise ConfigError(f"{self._name()}: training diverged (non-finite latent); lower learning_rate")
         self.mixture_ = fit_mixture(estimation_numpy(self.weights_, Z), Z, self.ridge)
 
     def _score_windows(self, W):
-        return np.array([float(sample_energy(self.mixture_, self._z(self.fused_, x))) for x in W])
+        return window_kernels.mixture_energies(self.mixture_, self._z_batch(self.fused_, W))
 
     def z_of(self, W: np.ndarray) -> np.ndarray:
         """z = [z_c, relative distance, cosine similarity] (M, d) of standardised windows W."""
-        return np.array([self._z(self.fused_, x) for x in W])
+        return self._z_batch(self.fused_, W)
 
 
 def _dagmm_module(n_in: int, hidden: int, latent: int, est_hidden: int, components: int, dropout: float,
@@ -259,9 +270,6 @@ class DAGMMDetector(DAGMMBase):
         }
 
     @staticmethod
-    def _z(p: dict, x: np.ndarray) -> np.ndarray:
-        flat = x.reshape(-1)
-        z_c = np.tanh(flat @ p["W1"] + p["b1"]) @ p["W2"] + p["b2"]
-        rec = np.tanh(z_c @ p["W3"] + p["b3"]) @ p["W4"] + p["b4"]
-        return np.concatenate([z_c, reconstruction_features(flat, rec)])
+    def _z_batch(fused: dict, W: np.ndarray) -> np.ndarray:
+        return window_kernels.dagmm_z(fused, W)
 

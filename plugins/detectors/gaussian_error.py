@@ -19,8 +19,11 @@ tiny deviation look enormous.
 nominal training trials (drawn with ``seed``, at least one; 0: none, then the Gaussian is
 fitted on the network's own training windows), trains the network on the others, fits the
 Gaussian on the errors of the set-aside trials' windows and scores every window with the
-same numpy code. Subclasses give the network (``_module``, ``_fuse``) and
-``_errors(fused, x) -> (n, k)``, the error vectors of one standardised window x (T, f).
+same compiled code (plugins/detectors/window_kernels.py: the error vectors and their
+mean −log-likelihood of a batch of windows, each window by the same per-window function,
+so a window scores the same alone or in a batch). Subclasses give the network
+(``_module``, ``_fuse``) and ``_error_batch(fused, W) -> (M, n, k)``, the error vectors of
+the standardised windows W (M, T, f).
 Units: errors in standardised feature units (see plugins/detectors/windows.py).
 """
 from __future__ import annotations
@@ -29,6 +32,7 @@ import numpy as np
 
 from framework.errors import ConfigError
 from framework.params import in_range, positive
+from plugins.detectors import window_kernels
 from plugins.detectors.lstm_vae import LOG_2PI, TorchWindowDetector, train_torch
 
 #: rules of the Gaussian error model's parameters
@@ -63,10 +67,17 @@ class GaussianErrorDetector(TorchWindowDetector):
     module docstring). Needs the parameters ``ridge``, ``error_holdout`` and ``seed``
     besides those of TorchWindowDetector."""
 
+    _batch_invariant = True  # compiled per-window arithmetic, whatever the batch (window_kernels.py)
+
     @staticmethod
-    def _errors(fused: dict, x: np.ndarray) -> np.ndarray:
-        """The error vectors (n, k) of one standardised window x (T, f)."""
+    def _error_batch(fused: dict, W: np.ndarray) -> np.ndarray:
+        """The error vectors (M, n, k) of the standardised windows W (M, T, f)."""
         raise NotImplementedError
+
+    @classmethod
+    def _errors(cls, fused: dict, x: np.ndarray) -> np.ndarray:
+        """The error vectors (n, k) of one standardised window x (T, f)."""
+        return cls._error_batch(fused, np.asarray(x, float)[None])[0]
 
     def _split_error_trials(self, seqs: list[np.ndarray]) -> tuple[list[np.ndarray], list[np.ndarray]]:
         """(trials the network trains on, trials the Gaussian is fitted on)."""
@@ -95,8 +106,8 @@ class GaussianErrorDetector(TorchWindowDetector):
         self.weights_ = train_torch(lambda: self._module(f), W_train, self.epochs, self.batch_size,
                                     self.learning_rate, self.seed)
         self.fused_ = self._fuse(self.weights_)
-        E = np.concatenate([self._errors(self.fused_, x) for x in W_held])
-        self.error_model_ = fit_gaussian(E, self.ridge)
+        E = self._error_batch(self.fused_, W_held)
+        self.error_model_ = fit_gaussian(E.reshape(-1, E.shape[2]), self.ridge)
 
     def _score_windows(self, W):
-        return np.array([float(np.mean(gaussian_nll(self.error_model_, self._errors(self.fused_, x)))) for x in W])
+        return window_kernels.gaussian_nll_means(self.error_model_, self._error_batch(self.fused_, W))

@@ -17,16 +17,16 @@ forcing), in forward order; ``hidden`` = 16 LSTM units by default, so the mixtur
 samples at 50 ms. Units: standardised inputs; the energy in nats.
 
 Training runs in torch on one CPU thread (seeded, repeatable); scoring runs the trained
-weights in numpy (float64, the shared LSTM step of plugins/detectors/lstm_vae.py), one
-window at a time.
+weights (float64) through the compiled batch kernels of plugins/detectors/window_kernels.py.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from plugins.detectors import window_kernels
 from plugins.detectors.dagmm import (GMM_RULES, DAGMMBase, dagmm_loss, estimation_module,
                                      reconstruction_features)
-from plugins.detectors.lstm_vae import TORCH_RULES, lstm_layer_numpy, lstm_run
+from plugins.detectors.lstm_vae import TORCH_RULES, lstm_layer_numpy
 from plugins.detectors.windows import THRESHOLD_RULES, WINDOW_RULES
 
 
@@ -89,10 +89,5 @@ class LSTMDAGMMDetector(DAGMMBase):
                 "out_W": weights["dec_out.weight"].T.copy(), "out_b": weights["dec_out.bias"]}
 
     @staticmethod
-    def _z(p: dict, x: np.ndarray) -> np.ndarray:
-        enc, dec = p["enc"], p["dec"]
-        z_c = lstm_run(enc, x)[1]  # the encoder's final hidden state
-        d = lstm_run(dec, np.broadcast_to(z_c, (len(x), len(z_c))))[0]  # the decoder reads z_c at every step
-        rec = (d @ p["out_W"] + p["out_b"]).reshape(-1)
-        flat = x.reshape(-1)
-        return np.concatenate([z_c, reconstruction_features(flat, rec)])
+    def _z_batch(fused: dict, W: np.ndarray) -> np.ndarray:
+        return window_kernels.lstm_dagmm_z(fused, W)

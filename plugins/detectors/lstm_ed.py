@@ -22,14 +22,15 @@ window that contains it.
 Defaults are small (16 units, 30 epochs, windows of 10 samples at 50 ms) so that the
 conformance checks run in seconds on one core; the paper's sizes are set per data set.
 Training runs in torch on one CPU thread (seeded, repeatable); scoring runs the trained
-weights in numpy (float64) through the numpy LSTM of plugins/detectors/lstm_vae.py.
+weights (float64) through the compiled batch kernels of plugins/detectors/window_kernels.py.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from plugins.detectors import window_kernels
 from plugins.detectors.gaussian_error import GAUSSIAN_RULES, GaussianErrorDetector
-from plugins.detectors.lstm_vae import TORCH_RULES, lstm_cell, lstm_layer_numpy, lstm_run
+from plugins.detectors.lstm_vae import TORCH_RULES, lstm_layer_numpy
 from plugins.detectors.windows import THRESHOLD_RULES, WINDOW_RULES
 
 
@@ -96,15 +97,8 @@ class LSTMEDDetector(GaussianErrorDetector):
     @staticmethod
     def reconstruct(fused: dict, x: np.ndarray) -> np.ndarray:
         """The scoring-time reconstruction x' (T, f) of one standardised window x (T, f)."""
-        _, h, c = lstm_run(fused["enc"], x)
-        dec, H = fused["dec"], fused["dec"]["H"]
-        out = np.empty_like(x)
-        out[-1] = h @ fused["out_W"] + fused["out_b"]
-        for i in range(len(x) - 2, -1, -1):
-            h, c = lstm_cell(out[i + 1] @ dec["Wx"] + dec["b"] + h @ dec["Wh"], c, H)
-            out[i] = h @ fused["out_W"] + fused["out_b"]
-        return out
+        return window_kernels.lstm_ed_reconstructions(fused, np.asarray(x, float)[None])[0]
 
     @staticmethod
-    def _errors(fused: dict, x: np.ndarray) -> np.ndarray:
-        return np.abs(x - LSTMEDDetector.reconstruct(fused, x))
+    def _error_batch(fused: dict, W: np.ndarray) -> np.ndarray:
+        return window_kernels.lstm_ed_errors(fused, W)

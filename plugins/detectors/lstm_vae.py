@@ -13,8 +13,10 @@ paper's state-based threshold regressed from the latent by SVR, no input denoisi
 and the score uses the posterior mean of z instead of samples.
 
 Training runs in torch on one CPU thread (seeded, repeatable); scoring runs the trained
-weights in numpy (float64), so a fitted detector pickles without torch and the monitor
-needs no torch call per window.
+weights (numpy arrays, float64) through a compiled kernel over a batch of windows
+(plugins/detectors/window_kernels.py), so a fitted detector pickles without torch, the
+monitor needs no torch call per window, and a window's score is the same bit for bit
+alone (the monitor) or in a batch (``score``, the fit's threshold).
 """
 from __future__ import annotations
 
@@ -24,6 +26,7 @@ from contextlib import contextmanager
 import numpy as np
 
 from framework.params import integer_at_least, positive
+from plugins.detectors import window_kernels
 from plugins.detectors.windows import THRESHOLD_RULES, WINDOW_RULES, WindowDetector
 
 LOG_2PI = math.log(2 * math.pi)
@@ -79,15 +82,17 @@ def gaussian_log_pdf(x, mu, logvar):
 
 class TorchWindowDetector(WindowDetector):
     """Shared by the torch baselines: training through ``_module()``, weights in
-    ``weights_`` (numpy), their numpy scoring form ``fused_`` (from ``_fuse``, scored a
-    window at a time by ``_score_fused``), and ``torch_module()`` to rebuild the trained
-    torch module."""
+    ``weights_`` (numpy), their scoring form ``fused_`` (from ``_fuse``: plain arrays), and
+    ``torch_module()`` to rebuild the trained torch module. A subclass scores either a
+    window at a time in numpy (``_score_fused``; omnianomaly) or overrides
+    ``_score_windows`` with a compiled batch kernel of window_kernels.py and declares
+    ``_batch_invariant`` (the kitting comparison's detectors and lstm_vae)."""
 
     def _module(self, n_features: int):
         raise NotImplementedError
 
     def _fuse(self, weights: dict) -> dict:
-        """The trained weights rearranged for ``_score_fused``."""
+        """The trained weights rearranged for scoring (``_score_fused`` or the kernel)."""
         raise NotImplementedError
 
     @staticmethod
@@ -155,6 +160,7 @@ class LSTMVAEDetector(TorchWindowDetector):
     """
 
     param_rules = {**WINDOW_RULES, **THRESHOLD_RULES, **TORCH_RULES}
+    _batch_invariant = True  # one compiled per-window function, whatever the batch (window_kernels.py)
 
     def __init__(self, period: float = 0.05, window: int = 10, hidden: int = 32, latent: int = 4,
                  epochs: int = 30, batch_size: int = 64, learning_rate: float = 1e-3, quantile: float = 1.0,
@@ -167,9 +173,8 @@ class LSTMVAEDetector(TorchWindowDetector):
     def _fuse(self, weights: dict) -> dict:
         return _fuse_lstm_vae(weights, self.latent)
 
-    @staticmethod
-    def _score_fused(fused: dict, x: np.ndarray) -> float:
-        return _score_fused_lstm_vae(fused, x)
+    def _score_windows(self, W):
+        return window_kernels.lstm_vae_scores(self.fused_, W, LOGVAR_MIN, LOGVAR_MAX)
 
 
 def _gate_major(a: np.ndarray, H: int) -> list[np.ndarray]:
@@ -186,42 +191,21 @@ def _gate_scale(H: int) -> np.ndarray:
 
 def lstm_layer_numpy(w: dict, name: str, layer: int = 0) -> dict:
     """One layer of the trained torch ``nn.LSTM`` ``name`` (weights ``w`` as numpy arrays)
-    in the negated form ``lstm_cell`` reads: input weights ``Wx`` (f, 4H), recurrent
+    in the negated form the compiled LSTM step reads (window_kernels.py): input weights ``Wx`` (f, 4H), recurrent
     weights ``Wh`` (H, 4H) and bias ``b`` (4H,), each multiplied by −1 (by −2 in the cell
     gate's columns)."""
     Wih, Whh = w[f"{name}.weight_ih_l{layer}"], w[f"{name}.weight_hh_l{layer}"]
     H = Whh.shape[1]
     scale = -_gate_scale(H)
     b = w[f"{name}.bias_ih_l{layer}"] + w[f"{name}.bias_hh_l{layer}"]
-    return {"H": H, "Wx": scale * Wih.T, "Wh": scale * Whh.T, "b": scale * b}
-
-
-def lstm_cell(g: np.ndarray, c: np.ndarray, H: int) -> tuple[np.ndarray, np.ndarray]:
-    """One LSTM step in numpy from the negated, cell-gate-doubled pre-activations g (4H,)
-    of the gates [i f g o] (see ``lstm_layer_numpy``) and the cell state c: (h, c)."""
-    a = 1.0 / (1.0 + np.exp(g))
-    c = a[H:2 * H] * c + a[:H] * (2.0 * a[2 * H:3 * H] - 1.0)
-    return a[3 * H:] * np.tanh(c), c
-
-
-def lstm_run(layer: dict, x: np.ndarray, h: np.ndarray | None = None, c: np.ndarray | None = None):
-    """A numpy LSTM layer (``lstm_layer_numpy``) over the sequence x (T, f) from the state
-    (h, c) (zeros when None): (outputs (T, H), final h, final c)."""
-    H = layer["H"]
-    h = np.zeros(H) if h is None else h
-    c = np.zeros(H) if c is None else c
-    xp = x @ layer["Wx"] + layer["b"]
-    out = np.empty((len(x), H))
-    for s in range(len(x)):
-        h, c = lstm_cell(xp[s] + h @ layer["Wh"], c, H)
-        out[s] = h
-    return out, h, c
+    return {"H": H, "Wx": np.ascontiguousarray(scale * Wih.T), "Wh": np.ascontiguousarray(scale * Whh.T),
+            "b": scale * b}
 
 
 def _fuse_lstm_vae(w: dict, latent: int) -> dict:
     """The encoder and decoder LSTMs as one LSTM of 2H units, the decoder one step behind
-    (it reads µ_z of the encoder's previous output), so each step is one set of numpy
-    operations on both. Gates are interleaved [i_e i_d f_e f_d g_e g_d o_e o_d]; the weights
+    (it reads µ_z of the encoder's previous output), so each step is one LSTM step of
+    both (window_kernels.lstm_vae_scores). Gates are interleaved [i_e i_d f_e f_d g_e g_d o_e o_d]; the weights
     are negated, and the cell gate's doubled, so one exp gives every gate:
     σ(x) = 1 / (1 + e^-x) and tanh(x) = 2σ(2x) − 1."""
     H = w["enc.weight_hh_l0"].shape[1]
@@ -240,26 +224,9 @@ def _fuse_lstm_vae(w: dict, latent: int) -> dict:
     zx = np.zeros_like(Wx[0])
     return {
         "H": H,
-        "W": -scale * np.vstack([top, bottom]),
-        "Wx": -scale * np.hstack([m for g in range(4) for m in (Wx[g], zx)]),
+        "W": np.ascontiguousarray(-scale * np.vstack([top, bottom])),
+        "Wx": np.ascontiguousarray(-scale * np.hstack([m for g in range(4) for m in (Wx[g], zx)])),
         "b": -scale * np.concatenate([v for g in range(4) for v in (bx[g], bdec[g])]),
-        "out_W": w["dec_out.weight"].T,
+        "out_W": w["dec_out.weight"].T.copy(),
         "out_b": w["dec_out.bias"],
     }
-
-
-def _score_fused_lstm_vae(p: dict, x: np.ndarray) -> float:
-    """−log p(x_last | reconstruction) of one standardised window x (T, f)."""
-    H2 = 2 * p["H"]
-    T, f = x.shape
-    xp = x @ p["Wx"] + p["b"]  # (T, 8H): input part of both LSTMs' gates, negated and scaled
-    h = np.zeros(H2)
-    c = np.zeros(H2)
-    for s in range(T + 1):
-        h, c = lstm_cell((xp[s] if s < T else p["b"]) + h @ p["W"], c, H2)
-        if s == 0:  # the decoder starts one step later, from a zero state
-            h[H2 // 2:] = 0.0
-            c[H2 // 2:] = 0.0
-    out = h[H2 // 2:] @ p["out_W"] + p["out_b"]
-    mu, logvar = out[:f], np.clip(out[f:], LOGVAR_MIN, LOGVAR_MAX)
-    return float(0.5 * ((x[-1] - mu) ** 2 / np.exp(logvar) + logvar + LOG_2PI).sum())

@@ -17,8 +17,8 @@ Simplified: the network predicts from the window's end only, not from every time
 Defaults are small (16 units per layer, horizon 2, 30 epochs, windows of 10 samples at
 50 ms) so that the conformance checks run in seconds on one core; the paper's sizes are set
 per data set. Training runs in torch on one CPU thread (seeded, repeatable); scoring runs
-the trained weights in numpy (float64) through the numpy LSTM of
-plugins/detectors/lstm_vae.py.
+the trained weights (float64) through the compiled batch kernels of
+plugins/detectors/window_kernels.py.
 """
 from __future__ import annotations
 
@@ -26,8 +26,9 @@ import numpy as np
 
 from framework.errors import ConfigError
 from framework.params import integer_at_least
+from plugins.detectors import window_kernels
 from plugins.detectors.gaussian_error import GAUSSIAN_RULES, GaussianErrorDetector
-from plugins.detectors.lstm_vae import TORCH_RULES, lstm_layer_numpy, lstm_run
+from plugins.detectors.lstm_vae import TORCH_RULES, lstm_layer_numpy
 from plugins.detectors.windows import THRESHOLD_RULES, WINDOW_RULES
 
 
@@ -92,12 +93,8 @@ class SLSTMDetector(GaussianErrorDetector):
     def predict(fused: dict, x: np.ndarray) -> np.ndarray:
         """The prediction (horizon, f) of the last ``horizon`` samples of one standardised
         window x (T, f) from the ones before."""
-        n = fused["horizon"]
-        h0, _, _ = lstm_run(fused["l0"], x[:-n])
-        _, h1, _ = lstm_run(fused["l1"], h0)
-        return (h1 @ fused["out_W"] + fused["out_b"]).reshape(n, x.shape[1])
+        return window_kernels.slstm_predictions(fused, np.asarray(x, float)[None])[0]
 
     @staticmethod
-    def _errors(fused: dict, x: np.ndarray) -> np.ndarray:
-        n = fused["horizon"]
-        return (x[-n:] - SLSTMDetector.predict(fused, x)).reshape(1, -1)
+    def _error_batch(fused: dict, W: np.ndarray) -> np.ndarray:
+        return window_kernels.slstm_errors(fused, W)
