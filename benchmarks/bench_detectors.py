@@ -6,6 +6,12 @@ Fit: 20 successful 5-s trials (the supervised svm also gets 20 failed ones). Str
 Monitor.update per sample over 4 successful and 4 failed 5-s trials, median and p99 (the
 baselines rescore a window every 50 ms, i.e. on 2 % of the samples, so their p99 is the
 cost of one window). Target: p99 <= 1 ms, so each fits a 1 kHz control loop.
+The kitting comparison's six score a window through compiled kernels
+(plugins/detectors/window_kernels.py); measured on the shared 2-core machine (load 8-12,
+two runs each), p99 µs numpy one window per call -> compiled: ae 65-95 -> 32-112, slstm
+349-388 -> 59-110, lstm_ed 605-643 -> 66-98, lstm_vae 250-404 -> 122-222, dagmm 129-156
+-> 60-61, lstm_dagmm 356-495 -> 67-97; the median, a sample that rescores nothing, 5 µs
+before and after.
 Run: python benchmarks/bench_detectors.py [--only svm,hmm] [--samples N]
 """
 import argparse

@@ -129,6 +129,8 @@ def _reconstruction_features(x, r, z, at):
 # -- ae ----------------------------------------------------------------------------------------
 @njit(cache=True)
 def _ae_window(v, W1, b1, W2, b2, W3, b3, W4, b4, h1, h2, h3, r):
+    """Mean squared reconstruction error of the flattened window v (T·f,): three tanh
+    layers and a linear output."""
     _affine(v, W1, b1, h1)
     _tanh_inplace(h1)
     _affine(h1, W2, b2, h2)
@@ -164,6 +166,7 @@ def ae_scores(fused: dict, W: np.ndarray) -> np.ndarray:
 # -- dagmm, lstm_dagmm and their mixture ---------------------------------------------------------
 @njit(cache=True)
 def _dagmm_window(v, W1, b1, W2, b2, W3, b3, W4, b4, h1, h3, r, z):
+    """z = [z_c, relative distance, cosine similarity] of the flattened window v (T·f,)."""
     d = W2.shape[1]
     zc = z[:d]
     _affine(v, W1, b1, h1)
@@ -194,6 +197,8 @@ def dagmm_z(fused: dict, W: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def _lstm_dagmm_window(x, eWx, eWh, eb, dWx, dWh, db, oW, ob, h, c, xp, xd, g, d, r, z):
+    """z (H + 2,) of window x (T, f): the encoder's final hidden state z_c, then the
+    reconstruction features of the decoder's output (it reads z_c at every step)."""
     T, f = x.shape
     H = h.shape[0]
     for j in range(H):
@@ -233,6 +238,7 @@ def lstm_dagmm_z(fused: dict, W: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def _energy(z, log_phi, mu, L_inv, log_norm, a):
+    """−log Σ_k exp(log φ_k + log_norm_k − ½ ‖L_k⁻¹ (z − µ_k)‖²), by log-sum-exp."""
     K, dim = mu.shape
     for k in range(K):
         q = 0.0
