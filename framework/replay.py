@@ -1,5 +1,5 @@
 """``python -m framework.replay run_id=<id> trial=<path> [speed=realtime|max|<factor>]
-[tracking_uri=<uri>] [start=<s>] [stop=<s>] [dataset.<key>=<value> ...] [--trust]``
+[tracking_uri=<uri>] [start=<s>] [stop=<s>] [target=tcp://<host>:<port>] [dataset.<key>=<value> ...] [--trust]``
 
 Replays a recorded trial into the detector fitted by an MLflow run, sample by sample,
 as the robot's monitor would see it: each alarm is printed with its time stamp, and at
@@ -12,6 +12,11 @@ arguments; ``file#k`` picks the k-th trial of a multi-trial file (UCI blocks), a
 feature is computed over the whole trial first (features are per-sample maps or
 resamplings of the signals), then the samples stream through the monitor; the alarms
 are exactly those of batch evaluation.
+
+``target=tcp://<host>:<port>`` sends the feature's rows to a monitor service
+(``python -m framework.serve``) serving the same run instead of the in-process monitor,
+through ``framework.client.MonitorClient`` (``server_key``/``client_key`` for CURVE);
+the alarms are the same, and the time printed per sample is from send to reply.
 
 The fitted model is loaded without executing code (framework.models): a model holding
 types other than the installed plugins', numpy's, scipy's, scikit-learn's, hmmlearn's
@@ -35,8 +40,9 @@ from framework.errors import ConfigError, FrameworkError
 from framework.trial import Trial
 
 USAGE = ("python -m framework.replay run_id=<id> trial=<path> [speed=realtime|max|<factor>] "
-         "[tracking_uri=<uri>] [start=<s>] [stop=<s>] [dataset.<key>=<value> ...] [--trust]")
-KEYS = ("run_id", "trial", "speed", "tracking_uri", "start", "stop")
+         "[tracking_uri=<uri>] [start=<s>] [stop=<s>] [target=tcp://<host>:<port> [server_key=<file> "
+         "client_key=<file>]] [dataset.<key>=<value> ...] [--trust]")
+KEYS = ("run_id", "trial", "speed", "tracking_uri", "start", "stop", "target", "server_key", "client_key")
 
 
 @dataclass
@@ -182,13 +188,33 @@ def crop(trial: Trial, start: float | None, stop: float | None) -> Trial:
                  onset if onset is None or onset >= 0 else None, trial.meta)
 
 
+def watch_scores(monitor) -> list:
+    """Make ``monitor`` keep the scores its last ``update`` computed in the returned
+    one-element list (None where it computed none, e.g. a SampleClassifier's monitor),
+    so an alarm's channels over threshold are read without scoring the sample again
+    (which would advance a monitor with running state: a trial classifier, ratio_threshold)."""
+    holder: list = [None]
+    score = monitor.score_sample
+
+    def kept(t, x):
+        s = score(t, x)
+        holder[0] = s
+        return s
+
+    monitor.score_sample = kept
+    return holder
+
+
 def replay(feature, detector, trial: Trial, speed: float = math.inf,
-           emit: Callable[[str], None] = print) -> ReplayResult:
-    """Stream ``trial`` through ``detector.monitor()``; ``speed`` inf runs as fast as
+           emit: Callable[[str], None] = print, client=None) -> ReplayResult:
+    """Stream ``trial`` through ``detector.monitor()``, or through the monitor service
+    with ``client`` (a framework.client.MonitorClient with an open stream of the run:
+    ``update_s`` is then the time from send to reply); ``speed`` inf runs as fast as
     possible, 1 at the pace of the time stamps."""
     x = feature.transform(trial)
     names = detector.channel_names()
-    mon = detector.monitor()
+    mon = detector.monitor() if client is None else client
+    scores = watch_scores(mon) if client is None else None
     n = len(x)
     alarms = np.zeros(n, dtype=bool)
     update_s = np.empty(n)
@@ -208,13 +234,18 @@ def replay(feature, detector, trial: Trial, speed: float = math.inf,
             mon.enter_phase(name, float(start))
         row = values[i]
         a = clock()
+        if scores is not None:
+            scores[0] = None
         fired = mon.update(t, row)
         update_s[i] = clock() - a
         alarms[i] = fired
         if fired and (i == 0 or not alarms[i - 1]):
             onsets.append(t)
-            scores = np.asarray(mon.score_sample(t, row), float)
-            over = [names[c] if c < len(names) else str(c) for c in np.flatnonzero(scores > detector.threshold)]
+            if client is not None:
+                over = list(client.over)
+            else:
+                s = np.asarray([] if scores[0] is None else scores[0], float)
+                over = [names[c] if c < len(names) else str(c) for c in np.flatnonzero(s > detector.threshold)]
             emit(f"ALARM  t={t:.6f} s  (over threshold: {', '.join(over) or '-'})")
     return ReplayResult(np.asarray(x.t, float), alarms, onsets, update_s)
 
@@ -241,11 +272,23 @@ def main(argv: list[str] | None = None) -> None:
               f"detector {detector.plugin_name or type(detector).__name__}")
         print(f"trial    {opts['trial']}: label {trial.label}, {len(trial)} samples, {trial.duration:.3f} s at {rate:.4g} Hz; "
               f"speed {'max' if speed == math.inf else f'{speed:g}x real time'}")
+        client = _client(opts) if opts.get("target") else None
         try:
-            result = replay(feature, detector, trial, speed)
+            if client is not None:
+                info = client.open(run_id=opts["run_id"], robot="replay")
+                print(f"target   {opts['target']}: stream {info['stream']} of run {info['run_id']} "
+                      f"(detector {info['detector']})")
+            result = replay(feature, detector, trial, speed, client=client)
+            if client is not None:
+                summary = client.close()
+                print(f"service  stream {summary['stream']}: {summary['samples']} samples, "
+                      f"{summary['alarm_samples']} in alarm, results written by the service")
         except KeyboardInterrupt:
             print("interrupted", file=sys.stderr)
             sys.exit(130)
+        finally:
+            if client is not None:
+                client.disconnect()
     except FrameworkError as exc:
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)
@@ -254,8 +297,19 @@ def main(argv: list[str] | None = None) -> None:
     print(f"alarms   {len(result.onsets)}{first}; samples in alarm {int(result.alarms.sum())} of {n}")
     if n:
         tm = result.timing()
-        print(f"time     per sample (Monitor.update): median {tm['median_us']:.1f} us, p99 {tm['p99_us']:.1f} us, "
+        how = f"send to reply over {opts['target']}" if opts.get("target") else "Monitor.update"
+        print(f"time     per sample ({how}): median {tm['median_us']:.1f} us, p99 {tm['p99_us']:.1f} us, "
               f"max {tm['max_us']:.1f} us")
+
+
+def _client(opts: dict[str, str]):
+    """A MonitorClient of the service at ``target`` (CURVE with server_key and client_key)."""
+    from framework.client import MonitorClient
+
+    target = opts["target"]
+    if not target.startswith(("tcp://", "ipc://", "inproc://")):
+        raise ConfigError(f"target={target!r} is not a service address; allowed: tcp://<host>:<port>, ipc://<path>")
+    return MonitorClient(target, server_key=opts.get("server_key") or None, client_key=opts.get("client_key") or None)
 
 
 def _seconds(value: str | None, what: str) -> float | None:
