@@ -304,7 +304,7 @@ def _error(body) -> ServiceError:
 
 
 def _body(x) -> bytes:
-    if type(x) is np.ndarray and x.dtype == np.float64 and x.flags.c_contiguous:
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == 1 and x.flags.c_contiguous:
         return x.tobytes() if wire.LITTLE else x.astype("<f8").tobytes()
     try:
         arr = np.asarray(x, dtype="<f8")

@@ -123,6 +123,7 @@ class Stream:
         self.dirty = True
         self.last_checkpoint = 0.0
         self.resumes = 0
+        self.owner: bytes | None = None  # the connection (ROUTER identity) that opened or last resumed it
 
     def over(self) -> list[int]:
         s = self.scores[0]
@@ -286,7 +287,7 @@ class Service:
     def __init__(self, models: dict[str, Served], bind: str = DEFAULT_BIND, out: str | Path = "serve_results",
                  pub: str | None = None, pub_hwm: int = 1000, timeout: float = 10.0, checkpoint: float = 1.0,
                  max_streams: int = 256, max_message: int = 65536, curve: str | Path | None = None,
-                 log: Callable[[str], None] | None = None, context=None):
+                 log: Callable[[str], None] | None = None, context=None, pub_sndbuf: int | None = None):
         if not models:
             raise ConfigError("the service needs a model: give run_id=<id> or model=<folder>")
         _check_address(bind, "bind")
@@ -299,7 +300,7 @@ class Service:
         if not (timeout > 0 and math.isfinite(timeout)):
             raise ConfigError(f"timeout={timeout!r} is invalid; allowed: seconds > 0")
         self.models = models
-        self.bind, self.pub_address, self.pub_hwm = bind, pub, int(pub_hwm)
+        self.bind, self.pub_address, self.pub_hwm, self.pub_sndbuf = bind, pub, int(pub_hwm), pub_sndbuf
         self.timeout, self.checkpoint = float(timeout), float(checkpoint)
         self.max_streams, self.max_message = int(max_streams), int(max_message)
         self.curve = Path(curve) if curve is not None else None
@@ -371,6 +372,8 @@ class Service:
             self.pubsock = self._ctx.socket(zmq.PUB)
             self.pubsock.setsockopt(zmq.LINGER, 0)
             self.pubsock.setsockopt(zmq.SNDHWM, self.pub_hwm)
+            if self.pub_sndbuf:  # the kernel's send buffer per subscriber (bytes; default: the OS's)
+                self.pubsock.setsockopt(zmq.SNDBUF, int(self.pub_sndbuf))
             if keys:
                 self._secure(self.pubsock, keys)
             self.pub_bound = self._bind(self.pubsock, self.pub_address, "pub")
@@ -524,6 +527,10 @@ class Service:
                            sid, seq, t)
 
     def _sequence(self, env, st: Stream, seq: int, t: float) -> bool:
+        if env[0] != st.owner:
+            self._error(env, "superseded", f"stream {st.id} was resumed from another connection: a message of the "
+                                           f"earlier one (seq {seq}) is not processed", st.id, seq, t, st)
+            return False
         if seq == st.next_seq:
             return True
         if seq < st.next_seq:
@@ -542,7 +549,7 @@ class Service:
         st.last_seen = time.monotonic()
         n = len(msg)
         if n > self.max_message:
-            st.next_seq += seq == st.next_seq
+            st.next_seq += seq == st.next_seq and env[0] == st.owner
             return self._error(env, "oversized", f"message of {n} bytes is larger than max_message="
                                                  f"{self.max_message} bytes", sid, seq, t, st)
         if not self._sequence(env, st, seq, t):
@@ -626,6 +633,7 @@ class Service:
                 return self._no_stream(env, wire.OPEN, resume, 0, 0.0)
             st.last_seen = time.monotonic()
             st.resumes += 1
+            st.owner = env[0]
             st.dirty = True
             return self._reply(env, wire.pack_json(wire.OPENED, self._opened(st), st.id, st.next_seq))
         run_id = body.get("run_id")
@@ -650,6 +658,7 @@ class Service:
         except FrameworkError as exc:
             return self._error(env, "bad_open", str(exc))
         self.next_id += 1
+        st.owner = env[0]
         self.streams[st.id] = st
         self.results.flush(st, "open")
         st.last_checkpoint = time.monotonic()
@@ -798,20 +807,26 @@ def main(argv: list[str] | None = None) -> None:
     except FrameworkError as exc:
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)
+    runs = ", ".join(f"{m.run_id} ({m.describe()['detector']})" for m in models.values())
+    print(f"serving  {runs} on {service.address}" + (f", alarms on {service.pub_bound}" if service.pub_bound else "")
+          + (" (CURVE)" if service.curve else "") + f"; results in {service.results.root}", flush=True)
+    run_until_signalled(service)
+
+
+def run_until_signalled(service: Service) -> None:
+    """Serve until SIGTERM or SIGINT, then close every stream (results written) and say so."""
     stopped_by: list[str] = []
 
     def on_signal(signum, frame):
         stopped_by.append(signal.Signals(signum).name)
         service.stop_requested = True
 
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
-    runs = ", ".join(f"{m.run_id} ({m.describe()['detector']})" for m in models.values())
-    print(f"serving  {runs} on {service.address}" + (f", alarms on {service.pub_bound}" if service.pub_bound else "")
-          + (" (CURVE)" if service.curve else "") + f"; results in {service.results.root}", flush=True)
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
     try:
         service.serve()
     finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
         reason = f"the service stopped ({stopped_by[0] if stopped_by else 'exit'})"
         n = len(service.streams)
         service.stop(reason)
