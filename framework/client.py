@@ -22,7 +22,7 @@ a client the service does not authorise is refused (``Refused``).
 """
 from __future__ import annotations
 
-import json
+import math
 import time
 from pathlib import Path
 from typing import Any, Sequence
@@ -101,6 +101,8 @@ class MonitorClient:
         self.over: list[str] = []  # the channels over threshold at the last alarm
         self.stale = 0  # replies that answered no request waited for (late, after a timeout)
         self._pending: dict[int, bytes] = {}  # sent, not answered: seq -> message
+        self._ready = False  # a reply came: the handshake is done, the monitor socket is no longer polled
+        self._rcvtimeo = -1
         self._connect()
 
     # -- connection ------------------------------------------------------------------------
@@ -116,6 +118,8 @@ class MonitorClient:
                                             | zmq.EVENT_HANDSHAKE_FAILED_NO_DETAIL)
         sock.connect(self.address)
         self.sock = sock
+        self._ready = False
+        self._rcvtimeo = -1
         self._poller = zmq.Poller()
         self._poller.register(sock, zmq.POLLIN)
         self._poller.register(self._mon, zmq.POLLIN)
@@ -240,8 +244,10 @@ class MonitorClient:
     # -- replies ---------------------------------------------------------------------------
     def _answer(self, seq: int) -> tuple[int, int, memoryview]:
         deadline = time.monotonic() + self.timeout
+        wait = self.timeout  # the whole timeout first: the socket's receive timeout stays as it is
         while True:
-            kind, flags, sid, rseq, _, body = self._wait(max(deadline - time.monotonic(), 0.0))
+            kind, flags, sid, rseq, _, body = self._wait(wait)
+            wait = max(deadline - time.monotonic(), 0.0)
             if sid == self.stream and rseq == seq:
                 self._pending.pop(seq, None)
                 if kind == wire.ERROR:
@@ -264,6 +270,23 @@ class MonitorClient:
 
     def _wait(self, timeout: float):
         import zmq
+
+        if self._ready:  # one blocking receive with a timeout
+            ms = max(0, int(math.ceil(timeout * 1000)))
+            if ms != self._rcvtimeo:
+                self.sock.setsockopt(zmq.RCVTIMEO, ms)
+                self._rcvtimeo = ms
+            try:
+                msg = self.sock.recv()
+            except zmq.Again:
+                raise NoReply(f"no reply from {self.address} within {timeout:g} s (is the service running?)") from None
+            if len(msg) < wire.HEADER_SIZE:
+                raise FrameworkError(f"the service sent a message of {len(msg)} bytes, shorter than the header")
+            return wire.unpack(msg)[1:]
+        return self._wait_handshake(timeout)
+
+    def _wait_handshake(self, timeout: float):
+        """The first replies: the socket and its monitor, which reports a refused handshake."""
         from zmq.utils.monitor import recv_monitor_message
 
         deadline = time.monotonic() + timeout
@@ -279,6 +302,7 @@ class MonitorClient:
                                  " (the service requires CURVE keys: pass server_key and client_key)"))
             if self.sock in events:
                 msg = self.sock.recv()
+                self._ready = True
                 if len(msg) < wire.HEADER_SIZE:
                     raise FrameworkError(f"the service sent a message of {len(msg)} bytes, shorter than the header")
                 return wire.unpack(msg)[1:]

@@ -178,11 +178,12 @@ class Results:
         self.known: dict[int, dict[str, Any]] = {}
 
     def _atomic(self, path: Path, text: str) -> None:
+        # written whole then renamed: a killed service leaves the old or the new file, never
+        # half of one; no fsync (it stalls the loop for milliseconds), so a power cut may
+        # lose the last seconds
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
         with open(tmp, "w") as fh:
             fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
         os.replace(tmp, path)
 
     def _append(self, path: Path, header: str, rows: list[str]) -> None:
@@ -404,21 +405,18 @@ class Service:
         """Answer messages until ``stop_requested`` (or ``until()``) is true."""
         import zmq
 
-        router, poller = self.router, zmq.Poller()
-        poller.register(router, zmq.POLLIN)
-        recv, again = router.recv_multipart, zmq.Again
+        router = self.router
         tick = min(0.02, self.timeout / 4)
-        next_house = time.monotonic() + tick
+        # a blocking receive with a timeout: one call per message, the GIL released while waiting
+        router.setsockopt(zmq.RCVTIMEO, max(1, int(tick * 1000)))
+        recv, again, clock, handle = router.recv_multipart, zmq.Again, time.monotonic, self.handle
+        next_house = clock() + tick
         while not self.stop_requested and not (until and until()):
-            wait_ms = max(0, int((next_house - time.monotonic()) * 1000) + 1)
-            if poller.poll(wait_ms):
-                for _ in range(10000):
-                    try:
-                        frames = recv(zmq.NOBLOCK)
-                    except again:
-                        break
-                    self.handle(frames)
-            now = time.monotonic()
+            try:
+                handle(recv())
+            except again:
+                pass
+            now = clock()
             if now >= next_house:
                 self.housekeeping(now)
                 next_house = now + tick

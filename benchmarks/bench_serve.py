@@ -1,0 +1,276 @@
+"""The monitor service under load: N robot processes each stream one TPEM stream at
+1 kHz to ``python -m framework.serve`` on loopback, each waiting for every sample's
+reply (``MonitorClient.update``), for S seconds.
+
+Figures: end-to-end latency from send to reply (median, p99, p99.9, max over every
+sample of every stream), samples lost (no reply within 1 s) and reordered (a reply or an
+error for another sequence number than the one sent; the service itself refuses gaps
+and duplicates), samples sent more than 1 ms after their due time, the service's
+own per-sample time (its results files), and the CPU time of the service and of the
+clients. Then a sweep: the largest number of 1 kHz streams whose p99 stays <= 1 ms.
+
+Targets (issue 19): 8 streams x 1 kHz x 60 s, nothing lost or reordered, median
+<= 200 us, p99 <= 1 ms on 2 cores.
+
+Run: python benchmarks/bench_serve.py [--streams 8] [--seconds 60] [--sweep 1,2,4,8,12,16,24,32]
+     [--sweep-seconds 10]       (a short check: --seconds 10 --sweep "")
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve()
+REPO = HERE.parent.parent
+
+
+# ---------------------------------------------------------------------------------------
+# one robot: a client process
+# ---------------------------------------------------------------------------------------
+def client_main(args) -> None:
+    from framework.client import MonitorClient, NoReply, ServiceError
+
+    rows = np.load(args.data)
+    n = int(args.seconds * args.rate)
+    rows = rows[:n]
+    period = 1.0 / args.rate
+    client = MonitorClient(args.client, timeout=30.0)  # starting up on a loaded machine
+    client.open(robot=f"bench-{args.index}")
+    client.timeout = 1.0  # a sample without a reply within 1 s counts as lost
+    print("ready", flush=True)
+    start = float(sys.stdin.readline())  # the same start for every robot, staggered within a period
+    start += period * args.index / args.of
+    lat = np.full(n, np.nan)
+    late = lost = reordered = alarms = 0
+    clock, sleep = time.perf_counter, time.sleep
+    c0 = os.times()
+    for i in range(n):
+        due = start + i * period
+        wait = due - clock()
+        if wait > 0:
+            sleep(wait)
+        elif wait < -period:
+            late += 1
+        a = clock()
+        try:
+            alarms += client.update(i * period, rows[i])
+            lat[i] = clock() - a
+        except NoReply:
+            lost += 1
+        except ServiceError as exc:  # a gap or duplicate would mean a reordered message
+            reordered += 1
+            print(f"error: {exc}", file=sys.stderr)
+    c1 = os.times()
+    reordered += client.stale
+    summary = client.close()
+    client.disconnect()
+    np.save(args.result + ".npy", lat)
+    Path(args.result + ".json").write_text(json.dumps({
+        "late": late, "lost": lost, "reordered": reordered, "alarms": alarms, "stream": summary["stream"],
+        "service_samples": summary["samples"], "service_refused": summary["refused"],
+        "cpu_s": (c1.user - c0.user) + (c1.system - c0.system), "wall_s": clock() - start}))
+
+
+# ---------------------------------------------------------------------------------------
+# the baseline: a ZeroMQ echo that answers like the service, without a monitor
+# ---------------------------------------------------------------------------------------
+def echo_main(address: str) -> None:
+    """Answers OPEN, SAMPLE and CLOSE as the service does (same sockets, same wire
+    format), doing nothing else: what the machine and pyzmq cost by themselves."""
+    import zmq
+
+    from framework import wire
+
+    ctx = zmq.Context()
+    router = ctx.socket(zmq.ROUTER)
+    router.bind(address)
+    print("serving  echo", flush=True)
+    counts, nxt = {}, 0
+    unpack, pack, ok = wire.HEADER.unpack_from, wire.HEADER.pack, wire.OK
+    while True:
+        ident, msg = router.recv_multipart()
+        _, kind, _, sid, seq, t = unpack(msg)
+        if kind == wire.SAMPLE:
+            counts[sid] += 1
+            router.send_multipart([ident, pack(1, ok, 0, sid, seq, t)])
+        elif kind == wire.OPEN:
+            nxt += 1
+            counts[nxt] = 0
+            router.send_multipart([ident, wire.pack_json(wire.OPENED, {"stream": nxt, "next_seq": 0}, nxt)])
+        elif kind == wire.CLOSE:
+            router.send_multipart([ident, wire.pack_json(wire.CLOSED, {"stream": sid, "samples": counts[sid],
+                                                                       "refused": 0}, sid, seq)])
+
+
+# ---------------------------------------------------------------------------------------
+# the bench
+# ---------------------------------------------------------------------------------------
+def _cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def phase(addr: str, data: Path, n: int, seconds: float, rate: float, work: Path, service_pid: int) -> dict:
+    """n robots streaming for ``seconds``; pooled figures."""
+    procs = []
+    for i in range(n):
+        res = work / f"client-{n}-{i}"
+        procs.append((subprocess.Popen(
+            [sys.executable, str(HERE), "--client", addr, "--index", str(i), "--of", str(n), "--data", str(data),
+             "--seconds", str(seconds), "--rate", str(rate), "--result", str(res)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(REPO)}), res))
+    for p, _ in procs:
+        line = p.stdout.readline().strip()
+        if line != "ready":
+            raise SystemExit(f"a client did not start: {line!r}")
+    load0, cpu0 = os.getloadavg()[0], _cpu_s(service_pid)
+    start = time.perf_counter() + 0.5  # perf_counter is CLOCK_MONOTONIC: one clock for every process
+    for p, _ in procs:
+        p.stdin.write(f"{start!r}\n")
+        p.stdin.flush()
+    for p, _ in procs:
+        p.wait()
+    cpu1, load1 = _cpu_s(service_pid), os.getloadavg()[0]
+    lat, info = [], []
+    for p, res in procs:
+        if p.returncode != 0:
+            raise SystemExit(f"a client failed (exit {p.returncode})")
+        lat.append(np.load(str(res) + ".npy"))
+        info.append(json.loads(Path(str(res) + ".json").read_text()))
+    allv = np.concatenate(lat)
+    ok = allv[np.isfinite(allv)] * 1e6
+    per_stream_p99 = [float(np.nanpercentile(v * 1e6, 99)) for v in lat]
+    return {
+        "streams": n, "seconds": seconds, "samples": int(allv.size), "answered": int(ok.size),
+        "median_us": float(np.median(ok)), "p99_us": float(np.percentile(ok, 99)),
+        "p999_us": float(np.percentile(ok, 99.9)), "max_us": float(ok.max()),
+        "worst_stream_p99_us": max(per_stream_p99),
+        "lost": sum(i["lost"] for i in info), "reordered": sum(i["reordered"] for i in info),
+        "late": sum(i["late"] for i in info), "alarms": sum(i["alarms"] for i in info),
+        "service_samples": sum(i["service_samples"] for i in info),
+        "service_refused": sum(i["service_refused"] for i in info),
+        "streams_ids": [i["stream"] for i in info],
+        "service_cpu_s": cpu1 - cpu0, "clients_cpu_s": sum(i["cpu_s"] for i in info),
+        "load_before": load0, "load_after": load1, "wall_s": max(i["wall_s"] for i in info),
+    }
+
+
+def service_side(results: Path | None, ids: list[int]) -> dict | None:
+    if results is None:
+        return None
+    rows = {int(r["stream"]): r for r in csv.DictReader((results / "streams.csv").open())}
+    med = [float(rows[i]["latency_median_us"]) for i in ids]
+    p99 = [float(rows[i]["latency_p99_us"]) for i in ids]
+    return {"median_us": float(np.median(med)), "p99_us_worst": max(p99)}
+
+
+def report(r: dict, side: dict) -> None:
+    rate = r["samples"] / r["streams"] / r["wall_s"]
+    print(f"{r['streams']} streams x 1 kHz x {r['seconds']:g} s: {r['samples']} samples in {r['wall_s']:.1f} s "
+          f"({rate:.0f} Hz a stream achieved), "
+          f"{r['answered']} answered, lost {r['lost']}, reordered {r['reordered']}, refused {r['service_refused']}, "
+          f"sent late (> 1 period) {r['late']}, in alarm {r['alarms']}")
+    print(f"  send -> reply   median {r['median_us']:.0f} us   p99 {r['p99_us']:.0f} us   p99.9 {r['p999_us']:.0f} us"
+          f"   max {r['max_us']:.0f} us   (worst stream's p99 {r['worst_stream_p99_us']:.0f} us)")
+    if side:
+        print(f"  in the service  median {side['median_us']:.0f} us   p99 (worst stream) {side['p99_us_worst']:.0f} us "
+              f"(recv to reply sent, 1 us bins)")
+    per = 1e6 / r["samples"]
+    print(f"  CPU             service {r['service_cpu_s']:.1f} s ({100 * r['service_cpu_s'] / r['wall_s']:.0f} % of "
+          f"a core, {r['service_cpu_s'] * per:.0f} us a sample), clients {r['clients_cpu_s']:.1f} s "
+          f"({r['clients_cpu_s'] * per:.0f} us a sample); load average {r['load_before']:.1f} -> {r['load_after']:.1f} "
+          f"on {os.cpu_count()} CPUs")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--streams", type=int, default=8)
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--rate", type=float, default=1000.0)
+    ap.add_argument("--sweep", default="1,2,4,8,12,16,24,32", help="stream counts to try, ascending ('' for none)")
+    ap.add_argument("--sweep-seconds", type=float, default=10.0)
+    ap.add_argument("--no-echo", action="store_true", help="skip the baseline of a ZeroMQ echo without a monitor")
+    ap.add_argument("--echo-server")
+    ap.add_argument("--client")
+    ap.add_argument("--index", type=int)
+    ap.add_argument("--of", type=int)
+    ap.add_argument("--data")
+    ap.add_argument("--result")
+    args = ap.parse_args()
+    if args.client:
+        return client_main(args)
+    if args.echo_server:
+        return echo_main(args.echo_server)
+
+    from framework import models
+    from framework.testing import synthetic_sequences
+    from plugins.detectors.tpem import TPEM
+
+    longest = max([args.seconds, args.sweep_seconds])
+    work = Path(tempfile.mkdtemp(prefix="bench_serve_"))
+    train = synthetic_sequences(12, seed=1, length=longest, period=1.0 / args.rate)
+    det = TPEM().fit(train)
+    (work / "model").mkdir()
+    models.save(det, "detector", work / "model", "detector")
+    test = synthetic_sequences(1, seed=2, length=longest * 1.15, period=1.0 / args.rate)[0]
+    np.save(work / "rows.npy", test.values)
+    print(f"TPEM fitted on 12 synthetic sequences of {longest:g} s at {args.rate:g} Hz ({len(det.columns_)} columns, "
+          f"{len(det.channels_)} channels, {det.n_segments_} segments); work folder {work}")
+    if not args.no_echo:  # the same load against an echo: what the machine and pyzmq cost alone
+        addr = f"tcp://127.0.0.1:{_free_port()}"
+        echo = subprocess.Popen([sys.executable, str(HERE), "--echo-server", addr], stdout=subprocess.PIPE, text=True,
+                                env={**os.environ, "PYTHONPATH": str(REPO)})
+        echo.stdout.readline()
+        try:
+            print("baseline: a pyzmq ROUTER echo answering like the service, no monitor")
+            r = phase(addr, work / "rows.npy", args.streams, min(args.seconds, 10.0), args.rate, work, echo.pid)
+            report(r, None)
+        finally:
+            echo.kill()
+            echo.wait()
+    addr = f"tcp://127.0.0.1:{_free_port()}"
+    service = subprocess.Popen([sys.executable, "-m", "framework.serve", f"model={work / 'model'}", f"bind={addr}",
+                                f"out={work / 'results'}", "timeout=60"], stdout=subprocess.PIPE, text=True,
+                               env={**os.environ, "PYTHONPATH": str(REPO)})
+    line = service.stdout.readline()
+    if not line.startswith("serving"):
+        raise SystemExit(f"the service did not start: {line!r}")
+    print(line.strip())
+    try:
+        r = phase(addr, work / "rows.npy", args.streams, args.seconds, args.rate, work, service.pid)
+        report(r, service_side(work / "results", r["streams_ids"]))
+        sweep = [int(s) for s in args.sweep.split(",") if s.strip()]
+        best = None
+        for n in sweep:
+            r = phase(addr, work / "rows.npy", n, args.sweep_seconds, args.rate, work, service.pid)
+            report(r, service_side(work / "results", r["streams_ids"]))
+            if r["p99_us"] <= 1000 and r["lost"] == 0 and r["reordered"] == 0:
+                best = n
+            else:
+                break
+        if sweep:
+            print(f"largest number of 1 kHz streams with p99 <= 1 ms (of {sweep}, {args.sweep_seconds:g} s each): "
+                  f"{best if best is not None else 'none of them'}")
+    finally:
+        service.terminate()
+        service.wait(30)
+
+
+if __name__ == "__main__":
+    main()
