@@ -1,11 +1,12 @@
 """The monitor service under load: N robot processes each stream one TPEM stream at
-1 kHz to ``python -m framework.serve`` on loopback, each waiting for every sample's
-reply (``MonitorClient.update``), for S seconds.
+1 kHz to ``python -m framework.serve`` on loopback for S seconds, sending on schedule
+and taking the replies as they come.
 
 Figures: end-to-end latency from send to reply (median, p99, p99.9, max over every
-sample of every stream), samples lost (no reply within 1 s) and reordered (a reply or an
-error for another sequence number than the one sent; the service itself refuses gaps
-and duplicates), samples sent more than 1 ms after their due time, the service's
+sample of every stream), samples lost (no reply 1 s after the last send) and reordered
+(a reply whose sequence number is not above the previous reply's; the service itself
+refuses gaps and duplicates), error replies, samples sent more than a period after
+their due time, the service's
 own per-sample time (its results files), and the CPU time of the service and of the
 clients. Then a sweep: the largest number of 1 kHz streams whose p99 stays <= 1 ms.
 
@@ -38,46 +39,76 @@ REPO = HERE.parent.parent
 # one robot: a client process
 # ---------------------------------------------------------------------------------------
 def client_main(args) -> None:
-    from framework.client import MonitorClient, NoReply, ServiceError
+    """One robot: opens a stream, then sends a sample every period on schedule (not
+    waiting for replies, as a controller's cycle would not) and takes each reply as it
+    comes, recording send-to-reply time by sequence number. Waiting is a select() on
+    the socket's file descriptor, with a sub-millisecond timeout up to the next send."""
+    import select
+
+    import zmq
+
+    from framework import wire
+    from framework.client import MonitorClient
 
     rows = np.load(args.data)
     n = int(args.seconds * args.rate)
-    rows = rows[:n]
+    rows = np.ascontiguousarray(rows[:n], "<f8")
     period = 1.0 / args.rate
     client = MonitorClient(args.client, timeout=30.0)  # starting up on a loaded machine
-    client.open(robot=f"bench-{args.index}")
-    client.timeout = 1.0  # a sample without a reply within 1 s counts as lost
+    sid = client.open(robot=f"bench-{args.index}")["stream"]
+    sock = client.sock
+    fd = sock.getsockopt(zmq.FD)
     print("ready", flush=True)
     start = float(sys.stdin.readline())  # the same start for every robot, staggered within a period
     start += period * args.index / args.of
+    sent = np.full(n, np.nan)
     lat = np.full(n, np.nan)
-    late = lost = reordered = alarms = 0
-    clock, sleep = time.perf_counter, time.sleep
+    late = reordered = alarms = errors = 0
+    last_seq = -1
+    clock = time.perf_counter
+    pack, head, unpack = wire.HEADER.pack, wire.VERSION, wire.HEADER.unpack_from
+    events, pollin, noblock = zmq.EVENTS, zmq.POLLIN, zmq.NOBLOCK
     c0 = os.times()
-    for i in range(n):
-        due = start + i * period
-        wait = due - clock()
-        if wait > 0:
-            sleep(wait)
-        elif wait < -period:
-            late += 1
-        a = clock()
-        try:
-            alarms += client.update(i * period, rows[i])
-            lat[i] = clock() - a
-        except NoReply:
-            lost += 1
-        except ServiceError as exc:  # a gap or duplicate would mean a reordered message
-            reordered += 1
-            print(f"error: {exc}", file=sys.stderr)
+    i = 0
+    grace = None
+    while True:
+        while sock.getsockopt(events) & pollin:  # every reply there is
+            msg = sock.recv(noblock)
+            now = clock()
+            _, kind, flags, rsid, seq, _ = unpack(msg)
+            if kind != wire.OK or rsid != sid:
+                errors += 1
+                continue
+            if seq <= last_seq:
+                reordered += 1
+            last_seq = max(last_seq, seq)
+            lat[seq] = now - sent[seq]
+            alarms += flags & 1
+        now = clock()
+        if i < n:
+            due = start + i * period
+            if now >= due:
+                if now - due > period:
+                    late += 1
+                sock.send(pack(head, wire.SAMPLE, 0, sid, i, i * period) + rows[i].tobytes(), noblock)
+                sent[i] = clock()
+                i += 1
+                continue
+            select.select([fd], [], [], due - now)
+        else:
+            if grace is None:
+                grace = now + 1.0  # a reply not back 1 s after the last send counts as lost
+            if now >= grace or last_seq == n - 1:
+                break
+            select.select([fd], [], [], min(grace - now, 0.01))
     c1 = os.times()
-    reordered += client.stale
+    lost = int(np.isnan(lat).sum())
     summary = client.close()
     client.disconnect()
     np.save(args.result + ".npy", lat)
     Path(args.result + ".json").write_text(json.dumps({
-        "late": late, "lost": lost, "reordered": reordered, "alarms": alarms, "stream": summary["stream"],
-        "service_samples": summary["samples"], "service_refused": summary["refused"],
+        "late": late, "lost": lost, "reordered": reordered, "errors": errors, "alarms": int(alarms),
+        "stream": summary["stream"], "service_samples": summary["samples"], "service_refused": summary["refused"],
         "cpu_s": (c1.user - c0.user) + (c1.system - c0.system), "wall_s": clock() - start}))
 
 
@@ -162,6 +193,7 @@ def phase(addr: str, data: Path, n: int, seconds: float, rate: float, work: Path
         "p999_us": float(np.percentile(ok, 99.9)), "max_us": float(ok.max()),
         "worst_stream_p99_us": max(per_stream_p99),
         "lost": sum(i["lost"] for i in info), "reordered": sum(i["reordered"] for i in info),
+        "errors": sum(i["errors"] for i in info),
         "late": sum(i["late"] for i in info), "alarms": sum(i["alarms"] for i in info),
         "service_samples": sum(i["service_samples"] for i in info),
         "service_refused": sum(i["service_refused"] for i in info),
@@ -184,7 +216,7 @@ def report(r: dict, side: dict) -> None:
     rate = r["samples"] / r["streams"] / r["wall_s"]
     print(f"{r['streams']} streams x 1 kHz x {r['seconds']:g} s: {r['samples']} samples in {r['wall_s']:.1f} s "
           f"({rate:.0f} Hz a stream achieved), "
-          f"{r['answered']} answered, lost {r['lost']}, reordered {r['reordered']}, refused {r['service_refused']}, "
+          f"{r['answered']} answered, lost {r['lost']}, reordered {r['reordered']}, error replies {r['errors']}, "
           f"sent late (> 1 period) {r['late']}, in alarm {r['alarms']}")
     print(f"  send -> reply   median {r['median_us']:.0f} us   p99 {r['p99_us']:.0f} us   p99.9 {r['p999_us']:.0f} us"
           f"   max {r['max_us']:.0f} us   (worst stream's p99 {r['worst_stream_p99_us']:.0f} us)")
@@ -260,7 +292,7 @@ def main() -> None:
         for n in sweep:
             r = phase(addr, work / "rows.npy", n, args.sweep_seconds, args.rate, work, service.pid)
             report(r, service_side(work / "results", r["streams_ids"]))
-            if r["p99_us"] <= 1000 and r["lost"] == 0 and r["reordered"] == 0:
+            if r["p99_us"] <= 1000 and r["lost"] == 0 and r["reordered"] == 0 and r["errors"] == 0:
                 best = n
             else:
                 break
