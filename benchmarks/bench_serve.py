@@ -103,6 +103,7 @@ def client_main(args) -> None:
             select.select([fd], [], [], min(grace - now, 0.01))
     c1 = os.times()
     lost = int(np.isnan(lat).sum())
+    client.timeout = 600.0  # a service that fell behind answers CLOSE after its backlog
     summary = client.close()
     client.disconnect()
     np.save(args.result + ".npy", lat)

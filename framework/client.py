@@ -279,7 +279,8 @@ class MonitorClient:
             try:
                 msg = self.sock.recv()
             except zmq.Again:
-                raise NoReply(f"no reply from {self.address} within {timeout:g} s (is the service running?)") from None
+                raise NoReply(f"no reply from {self.address} in time (timeout {self.timeout:g} s; is the service "
+                              "running?)") from None
             if len(msg) < wire.HEADER_SIZE:
                 raise FrameworkError(f"the service sent a message of {len(msg)} bytes, shorter than the header")
             return wire.unpack(msg)[1:]

@@ -46,7 +46,7 @@ import socket
 import sys
 import time
 import uuid
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -413,13 +413,35 @@ class Service:
         next_house = clock() + tick
         while not self.stop_requested and not (until and until()):
             try:
-                handle(recv())
+                frames = recv()
             except again:
                 pass
+            else:
+                try:
+                    handle(frames)
+                except Exception as exc:  # noqa: BLE001 - a bug in a monitor must not end every stream
+                    self._internal(frames, exc)
             now = clock()
             if now >= next_house:
                 self.housekeeping(now)
                 next_house = now + tick
+
+    def _internal(self, frames: list[bytes], exc: Exception) -> None:
+        """An unexpected exception while handling a message: logged with its place, and the
+        message answered ``internal`` (the stream goes on)."""
+        import traceback
+
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        text = f"{type(exc).__name__}: {exc} ({Path(where.filename).name}:{where.lineno})"
+        self.log(f"serve: internal error on a message: {text}")
+        sid = seq = 0
+        t = 0.0
+        if len(frames[-1]) >= wire.HEADER_SIZE:
+            _, _, _, sid, seq, t = wire.HEADER.unpack_from(frames[-1])
+        try:
+            self._error(frames[:-1], "internal", text, sid, seq, t, self.streams.get(sid))
+        except Exception as again:  # noqa: BLE001 - even the answer failed: the log line stays
+            self.log(f"serve: could not answer it: {type(again).__name__}: {again}")
 
     def housekeeping(self, now: float) -> None:
         for st in list(self.streams.values()):

@@ -45,7 +45,7 @@ ALARM_TOPIC = b"alarm"
 #: error codes an ERROR reply's JSON names (``{"code": ..., "message": ...}``)
 ERROR_CODES = ("truncated", "oversized", "bad_version", "unknown_type", "bad_json", "bad_open", "unknown_run",
                "unknown_stream", "closed_stream", "restarted", "too_many_streams", "gap", "duplicate", "superseded",
-               "invalid_input", "bad_phase")
+               "invalid_input", "bad_phase", "internal")
 
 LITTLE = sys.byteorder == "little"
 

@@ -459,6 +459,27 @@ def test_a_client_refuses_what_is_not_a_vector_and_reports_remote_invalid_input(
             assert client.update(0.01, test[0].values[1]) is False
 
 
+def test_an_exception_in_a_monitor_is_answered_and_the_stream_goes_on(simulated, tmp_path):
+    _, dets, test = simulated
+    x = test[0]
+    with running({"run": Served("run", None, dets["tpem"])}, tmp_path) as svc:
+        with MonitorClient(svc.address) as client:
+            sid = client.open()["stream"]
+            monitor = svc.streams[sid].monitor
+            update = monitor.update
+
+            def broken(t, row):
+                raise RuntimeError("a bug")
+
+            monitor.update = broken
+            with pytest.raises(ServiceError, match=r"internal.*RuntimeError: a bug \(test_serve.py:\d+\)"):
+                client.update(float(x.t[0]), x.values[0])
+            monitor.update = update
+            assert client.update(float(x.t[1]), x.values[1]) is False
+            assert client.close()["refused"] == 1
+    assert any("internal error on a message: RuntimeError: a bug" in line for line in svc.lines)
+
+
 def test_unknown_run_ids_and_bad_arguments_are_one_line(tmp_path, capsys):
     def main(*args):
         try:
