@@ -217,7 +217,8 @@ def report(r: dict, side: dict) -> None:
     rate = r["samples"] / r["streams"] / r["wall_s"]
     print(f"{r['streams']} streams x 1 kHz x {r['seconds']:g} s: {r['samples']} samples in {r['wall_s']:.1f} s "
           f"({rate:.0f} Hz a stream achieved), "
-          f"{r['answered']} answered, lost {r['lost']}, reordered {r['reordered']}, error replies {r['errors']}, "
+          f"{r['answered']} answered within 1 s of the last send (lost {r['lost']}), processed by the service "
+          f"{r['service_samples']}, reordered {r['reordered']}, error replies {r['errors']}, "
           f"sent late (> 1 period) {r['late']}, in alarm {r['alarms']}")
     print(f"  send -> reply   median {r['median_us']:.0f} us   p99 {r['p99_us']:.0f} us   p99.9 {r['p999_us']:.0f} us"
           f"   max {r['max_us']:.0f} us   (worst stream's p99 {r['worst_stream_p99_us']:.0f} us)")

@@ -25,7 +25,7 @@ import zmq
 
 from framework import models as saved
 from framework import replay, serve, wire
-from framework.client import MonitorClient, NoReply, Refused, RemoteInvalidInput, ServiceError, ServiceRestarted
+from framework.client import MonitorClient, Refused, RemoteInvalidInput, ServiceError, ServiceRestarted
 from framework.errors import ConfigError, InvalidInput
 from framework.interfaces import FeatureSeq
 from framework.serve import Served, Service
@@ -570,9 +570,8 @@ def test_curve_lets_in_only_clients_with_an_authorised_key(simulated, tmp_path, 
             assert np.array_equal(stream(ok, x)[0], dets["tpem"].alarm(x))
         for kw in ({}, {"server_key": keys / "server.key", "client_key": other / "intruder.key_secret"}):
             bad = MonitorClient(svc.address, timeout=3, **kw)
-            with pytest.raises((Refused, NoReply)) as exc:
-                bad.open()
-            assert "refused the connection" in str(exc.value) or "no reply" in str(exc.value)
+            with pytest.raises(Refused, match="refused the connection: (the handshake failed|authentication failed)"):
+                bad.open()  # libzmq reports the failed handshake: at once, not a timeout
             bad.disconnect()
         before = svc.counts["messages"]
         time.sleep(0.1)
