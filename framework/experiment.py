@@ -246,6 +246,13 @@ def json_safe(value):
     return value
 
 
+def plugin_tags(ctx: "Context") -> dict[str, str]:
+    """``plugin.<group>``: the plugin each config group the protocol read selects
+    (``plugin.task: peg``), the runs table's columns of what ran."""
+    return {f"plugin.{kind}": ctx.selected(kind) for kind in sorted(ctx.used)
+            if kind in registry.GROUPS and kind != "protocol" and ctx.cfg.get(kind) is not None}
+
+
 def logged_config(cfg: DictConfig, used: set[str]) -> dict:
     """The resolved config without the plugin groups the protocol did not read."""
     resolved = OmegaConf.to_container(cfg, resolve=True)
@@ -308,7 +315,7 @@ def run_experiment(cfg: DictConfig) -> dict[str, Any]:
     """Build the protocol, check it, run it in one MLflow run and print its summary.
     Returns ``metrics``, ``run_id``, ``protocol`` and the protocol's own ``outputs()``.
     A signal while it runs raises ``RunInterrupted`` once the run has ended KILLED."""
-    from framework.tracking import hydra_sweep, signal_of, tracked_run
+    from framework.tracking import hydra_launch, hydra_sweep, launch_tags, signal_of, tracked_run
 
     t_start = time.perf_counter()
     ctx = Context(cfg)
@@ -319,9 +326,11 @@ def run_experiment(cfg: DictConfig) -> dict[str, Any]:
     _warn_ignored(cfg, ctx.used, protocol.plugin_name)
     tracking = cfg.tracking
     experiment = tracking.get("experiment", "framework")
+    overrides, preset = hydra_launch()
+    tags = {"protocol": protocol.plugin_name, **plugin_tags(ctx), **launch_tags(overrides, preset), **protocol.tags()}
     try:
         with tracked_run(logged_config(cfg, ctx.used), uri=tracking.get("uri"), experiment=experiment,
-                         run_name=protocol.run_name(), tags={"protocol": protocol.plugin_name, **protocol.tags()},
+                         run_name=protocol.run_name(), tags=tags, overrides=overrides,
                          enabled=tracking.get("enabled", True), sweep=hydra_sweep()) as tracker:
             ctx.tracker = tracker
             metrics = dict(protocol.run(ctx) or {})
@@ -335,7 +344,11 @@ def run_experiment(cfg: DictConfig) -> dict[str, Any]:
     if run_id:
         import mlflow
 
+        from framework.tracking import view_url
+
         uri = mlflow.get_tracking_uri()
+        exp_id = mlflow.get_run(run_id).info.experiment_id
         print(f"mlflow run       {run_id} in experiment '{experiment}' at {uri}")
         print(f"                 browse: mlflow ui --backend-store-uri {uri}")
+        print(f"                 then open {view_url(exp_id)}")
     return {"metrics": metrics, "run_id": run_id, "protocol": protocol, **protocol.outputs()}

@@ -969,7 +969,9 @@ class Protocol(Plugin, ABC):
         """Do the protocol, log figures and tables through ``ctx.tracker``, return metrics."""
 
     def run_name(self) -> str:
-        """The MLflow run's name."""
+        """What the run ran, the start of the MLflow run's name (default: the protocol's
+        registered name); the core adds the command-line overrides that it does not
+        already say (``framework.tracking.name_run``), for every protocol alike."""
         return self.plugin_name or type(self).__name__
 
     def tags(self) -> dict[str, str]:

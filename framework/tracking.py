@@ -11,6 +11,15 @@ carries the PID, host and start time of its process (tags ``framework.pid``,
 ``framework.host``, ``framework.process_start``); a run left RUNNING by a process that
 died (kill -9, out of memory) is marked FAILED the next time a run starts on that host
 (``close_stale_runs``; ``python -m framework.runs stale`` does it on demand).
+
+Runs are named by one function, ``run_name``: what the protocol ran (``peg-franka-
+pybullet-tpem``) and the command-line overrides that it does not already say
+(``[detector.k=3,experiment=smoke]``), at most 80 characters; tags ``experiment`` (the
+preset, ``none``) and ``overrides`` (all of them) keep the full story. Opening the
+experiment sets its runs view (``set_runs_view``: a saved view of the MLflow UI with the
+key metrics and params as columns, ``view_url``). Figures are logged twice: as a PNG
+artifact and as a logged image (``mlflow.log_image`` with a key), which the UI's chart
+view shows side by side across runs.
 """
 from __future__ import annotations
 
@@ -212,15 +221,190 @@ def open_store(uri: str | None, experiment: str):
         mlflow.set_tracking_uri(uri)
     with store_lock(mlflow.get_tracking_uri()):
         exp = mlflow.set_experiment(experiment)
+        try:
+            set_runs_view(mlflow.tracking.MlflowClient(), exp)
+        except Exception as exc:  # a store that refuses experiment tags: the run goes on without the view
+            log.warning("could not set the experiment's runs view: %s", one_line(exc))
     return mlflow, exp
+
+
+# -- run names -------------------------------------------------------------------------
+#: the longest run name (the tag ``overrides`` holds the whole command line)
+NAME_LIMIT = 80
+#: overrides that change where or how fast a run goes, not its results: left out of names
+_NOT_IN_NAME = ("tracking", "cache", "workers", "hydra")
+
+
+def name_run(base: str | None, overrides=(), job: int | None = None, limit: int = NAME_LIMIT) -> str | None:
+    """A run's name: ``base`` (what the protocol ran, e.g. ``peg-franka-pybullet-tpem``),
+    then in brackets the command-line ``overrides`` that tell it apart
+    (``peg-franka-pybullet-tpem [detector.k=3,experiment=smoke]``). Left out: a group
+    choice the base already says (``task=peg``, ``experiment=door_paper`` of a
+    ``door_paper`` run) and settings that do not change results (tracking, cache,
+    workers). A sweep's ``job`` with nothing else to tell it apart is ``[job N]``.
+    Longer than ``limit`` characters: cut, ending in an ellipsis. The one naming
+    function of plain runs and a sweep's child runs."""
+    words = set((base or "").split("-"))
+    shown = []
+    for o in overrides:
+        key, _, value = str(o).lstrip("+~").partition("=")
+        if key.split(".")[0].split("@")[0] in _NOT_IN_NAME:
+            continue
+        if "." not in key and value in words:
+            continue
+        shown.append(str(o))
+    if not shown and job is not None:
+        shown = [f"job {job}"]
+    if not shown:
+        return base
+    if not base:
+        name = ",".join(shown)
+        return name if len(name) <= limit else name[:limit - 1] + "\u2026"
+    name = f"{base} [{','.join(shown)}]"
+    return name if len(name) <= limit else name[:limit - 2] + "\u2026]"
+
+
+def launch_tags(overrides, experiment: str | None) -> dict[str, str]:
+    """The tags that say how a run was launched: ``experiment`` (the preset, ``none``
+    without one) and ``overrides`` (the command line's, space-separated, ``none``)."""
+    return {"experiment": experiment or "none", "overrides": " ".join(map(str, overrides))[:8000] or "none"}
+
+
+def hydra_launch() -> tuple[list[str], str | None]:
+    """(the command line's overrides, the ``experiment`` preset chosen) of the running
+    Hydra job; ([], None) outside Hydra."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        hc = HydraConfig.get()
+    except (ImportError, ValueError):
+        return [], None
+    return list(hc.overrides.task), hc.runtime.choices.get("experiment")
+
+
+# -- the MLflow UI's runs view of the experiment -----------------------------------------
+#: the share key of the saved view (``?viewStateShareKey=framework``), its tag and name
+VIEW_KEY = "framework"
+VIEW_TAG = "mlflow.sharedViewState." + VIEW_KEY
+VIEW_NAME = "framework: key metrics"
+#: the experiment tag that MLflow 3.0-3.17 read to open the runs table instead of the GenAI pages
+KIND_TAG, KIND = "mlflow.experimentKind", "custom_model_development"
+#: the protocols' key metrics: train_test's rates and median latency, identify's accuracy
+KEY_METRICS = ("missed_failures", "false_alarms", "latency_median", "accuracy")
+#: the columns every view starts with: the key metrics, the plugins, the preset and overrides
+VIEW_COLUMNS = (
+    *(f"metrics.`{m}`" for m in KEY_METRICS),
+    *(f"tags.`{t}`" for t in ("plugin.task", "plugin.robot", "plugin.backend", "plugin.detector",
+                              "experiment", "overrides")),
+)
+#: at most this many columns (the view grows by the hyper-parameters of each run's detector)
+VIEW_MAX_COLUMNS = 40
+
+
+def view_url(experiment_id: str, host: str = "http://127.0.0.1:5000") -> str:
+    """The MLflow UI's page of the runs table of ``experiment_id`` in the saved view:
+    ``workflowType=machine_learning`` opens the runs table instead of the GenAI pages
+    (MLflow 3.18 takes the page kind from the browser, not from the experiment), the
+    share key selects the view's columns."""
+    return f"{host}/#/experiments/{experiment_id}/runs?workflowType=machine_learning&viewStateShareKey={VIEW_KEY}"
+
+
+def _view_state(tags: dict) -> dict:
+    """The state of the saved view in the experiment ``tags``: selected columns, sort,
+    chart cards and sections of the UI; {} where there is none or it cannot be read
+    (e.g. compressed by the UI)."""
+    import json
+
+    try:
+        state = json.loads(json.loads(tags[VIEW_TAG])["state"])
+    except (KeyError, ValueError, TypeError):
+        return {}
+    return state if isinstance(state, dict) else {}
+
+
+#: the UI's ids of the runs table's first columns (run name, created, duration)
+RUN_NAME_COLUMN = "attributes.`Run Name`"
+_FIRST_COLUMNS = (RUN_NAME_COLUMN, "runDateAndNestInfo", "duration")
+
+
+def _column_order(columns) -> list[str]:
+    """The runs table's column order: name, created, duration, then ``columns`` grouped
+    as metrics, plugin tags, params, other tags (each group in the given order)."""
+    def rank(c: str) -> int:
+        return 0 if c.startswith("metrics.") else 1 if c.startswith("tags.`plugin.") else \
+            2 if c.startswith("params.") else 3
+    return [*_FIRST_COLUMNS, *sorted(columns, key=rank)]
+
+
+def _card(kind: str, key: str, section: str) -> dict:
+    """A chart card of the UI's chart view: a bar chart of metric ``key`` or an image
+    grid of logged-image ``key`` (``kind`` BAR or IMAGE) in ``section``; an image grid
+    without each run's params under its name (they filled the card)."""
+    base = {"type": kind, "uuid": f"framework.{kind.lower()}.{key}", "metricSectionId": section,
+            "isGenerated": True, "deleted": False, "runsCountToCompare": 10, "displayName": key}
+    if kind == "BAR":
+        return {**base, "metricKey": key}
+    return {**base, "imageKeys": [key], "step": 0, "showRunParams": False}
+
+
+def set_runs_view(client, experiment, params=(), images=()) -> None:
+    """Make ``experiment``'s runs useful in the MLflow UI: the tag ``mlflow.
+    experimentKind`` (machine learning, not GenAI: read by MLflow 3.0-3.17) and a saved
+    view (tag ``mlflow.sharedViewState.framework``, in the UI's Views menu; ``view_url``
+    opens it) whose runs table shows the key metrics, the plugin and launch tags and the
+    detector ``params`` (names such as ``detector.k``), newest runs first, and whose
+    chart view has bar charts of the key metrics and one image grid per logged-image
+    key of ``images`` (``figures/hose``: that figure of every run side by side). The
+    view only grows: columns and charts already there (also ones a user saved) stay,
+    at most VIEW_MAX_COLUMNS columns; nothing is written when nothing changes."""
+    import json
+    import time
+
+    tags = dict(experiment.tags or {})
+    if KIND_TAG not in tags:
+        client.set_experiment_tag(experiment.experiment_id, KIND_TAG, KIND)
+    state = _view_state(tags)
+    columns = [c for c in state.get("selectedColumns", []) if isinstance(c, str)]
+    charts = [c for c in state.get("compareRunCharts", []) if isinstance(c, dict)]
+    sections = [x for x in state.get("compareRunSections", []) if isinstance(x, dict)]
+    new_columns = [c for c in (*VIEW_COLUMNS, *(f"params.`{p}`" for p in params)) if c not in columns]
+    have = {c.get("uuid") for c in charts}
+    wanted = [("BAR", m, "Model metrics") for m in KEY_METRICS]
+    wanted += [("IMAGE", k, k.rsplit("/", 1)[0] if "/" in k else "figures") for k in images]
+    new_charts = [(kind, key, sec) for kind, key, sec in wanted if f"framework.{kind.lower()}.{key}" not in have]
+    if VIEW_TAG in tags and not new_columns and not new_charts:
+        return
+    names = {x.get("name"): x.get("uuid") for x in sections}
+    for _, _, sec in new_charts:
+        if sec not in names:
+            names[sec] = f"framework.section.{sec}"
+            sections.append({"uuid": names[sec], "name": sec, "display": True, "isReordered": False})
+    charts += [_card(kind, key, names[sec]) for kind, key, sec in new_charts]
+    columns = (columns + new_columns)[:VIEW_MAX_COLUMNS]
+    state.update(selectedColumns=columns, columnOrder=_column_order(columns), compareRunCharts=charts,
+                 compareRunSections=sections)
+    state.setdefault("columnWidths", {RUN_NAME_COLUMN: 420})  # the whole name: the overrides are at its end
+    state.setdefault("orderByKey", "attributes.start_time")
+    state.setdefault("orderByAsc", False)
+    now = int(time.time() * 1000)
+    try:
+        created = int(json.loads(tags[VIEW_TAG])["createdAt"])
+    except (KeyError, ValueError, TypeError):
+        created = now
+    client.set_experiment_tag(experiment.experiment_id, VIEW_TAG, json.dumps(
+        {"name": VIEW_NAME, "createdAt": created, "updatedAt": now, "state": json.dumps(state)}))
 
 
 @contextlib.contextmanager
 def tracked_run(config: dict, uri: str | None = None, experiment: str = "framework",
                 run_name: str | None = None, tags: dict | None = None, enabled: bool = True,
-                sweep: "Sweep | None" = None) -> Iterator["Tracker"]:
+                sweep: "Sweep | None" = None, overrides=None) -> Iterator["Tracker"]:
     """One MLflow run; with ``sweep`` (a Hydra multirun) a child run of the sweep's parent.
-    Opening the store first marks its stale runs FAILED (``close_stale_runs``)."""
+    It is named ``name_run(run_name, overrides)`` (``overrides``: the command line's,
+    default the sweep job's) and tagged with the overrides (``launch_tags``; the caller's
+    ``tags`` win). Opening the store first marks its stale runs FAILED
+    (``close_stale_runs``); a finished run adds its detector's hyper-parameters to the
+    experiment's runs view (``set_runs_view``)."""
     if not enabled:
         yield Tracker(None)
         return
@@ -233,11 +417,13 @@ def tracked_run(config: dict, uri: str | None = None, experiment: str = "framewo
         stale = []
     for run, reason in stale:
         warnings.warn(f"run {run.info.run_id} was left RUNNING ({reason}): marked FAILED", stacklevel=3)
-    tags = {**process_tags(), **dict(tags or {})}
+    if overrides is None:
+        overrides = sweep.override_list if sweep is not None else []
+    tags = {**process_tags(), **launch_tags(overrides, None), **dict(tags or {})}
     if sweep is not None:
         tags["mlflow.parentRunId"] = sweep.parent_run(mlflow, exp.experiment_id, run_name)
-        run_name = f"{run_name} [{sweep.overrides or sweep.job}]"
-    run = mlflow.start_run(run_name=run_name, tags=tags)
+    name = name_run(run_name, overrides, job=sweep.job if sweep is not None else None)
+    run = mlflow.start_run(run_name=name, tags=tags)
     previous = signal.getsignal(signal.SIGTERM)
     with contextlib.suppress(ValueError):  # not in the main thread
         signal.signal(signal.SIGTERM, raise_interrupt)
@@ -262,11 +448,24 @@ def tracked_run(config: dict, uri: str | None = None, experiment: str = "framewo
         end("FAILED", one_line(exc))
         raise
     else:
+        _update_view(client, exp.experiment_id, run.info.run_id, tracker.image_keys)
         end("FINISHED", None)
     finally:
         with contextlib.suppress(ValueError):
             signal.signal(signal.SIGTERM, previous)
         tracker.run_id = run.info.run_id
+
+
+def _update_view(client, experiment_id: str, run_id: str, images=()) -> None:
+    """Add the hyper-parameters run ``run_id`` logged for its detector (``detector.*``
+    params) and its logged-image keys ``images`` to the experiment's runs view; a store
+    that refuses: a warning."""
+    try:
+        params = sorted(k for k in client.get_run(run_id).data.params
+                        if k.startswith("detector.") and k != "detector._target_")
+        set_runs_view(client, client.get_experiment(experiment_id), params, images)
+    except Exception as exc:
+        log.warning("could not update the experiment's runs view: %s", one_line(exc))
 
 
 class Sweep:
@@ -275,10 +474,12 @@ class Sweep:
     left RUNNING: it is closed after each child, FAILED once any child failed or a job
     failed before its run (``job_failed``, which names the failed jobs)."""
 
-    def __init__(self, sweep_dir: str, job: int, overrides: str = ""):
+    def __init__(self, sweep_dir: str, job: int, overrides: str = "", override_list=None):
         self.dir = Path(sweep_dir)
         self.job = job
-        self.overrides = overrides
+        self.overrides = overrides  # Hydra's override_dirname: the job's overrides, one string
+        self.override_list = list(override_list) if override_list is not None else \
+            [o for o in overrides.split(",") if o]
         self.parent_id: str | None = None
 
     def parent_run(self, mlflow, experiment_id: str, name: str | None) -> str:
@@ -331,13 +532,21 @@ def hydra_sweep() -> Sweep | None:
         return None
     if hc.mode != RunMode.MULTIRUN:
         return None
-    return Sweep(hc.sweep.dir, int(hc.job.num), hc.job.override_dirname)
+    return Sweep(hc.sweep.dir, int(hc.job.num), hc.job.override_dirname, list(hc.overrides.task))
+
+
+def image_key(name: str) -> str:
+    """The logged-image key of figure artifact ``name``: without its suffix, characters
+    MLflow refuses in a key as ``_`` (``figures/hose.png`` -> ``figures/hose``)."""
+    stem = str(Path(name).with_suffix(""))
+    return re.sub(r"[^a-zA-Z0-9_\-./ ]", "_", stem)
 
 
 class Tracker:
     def __init__(self, mlflow):
         self.mlflow = mlflow
         self.run_id = mlflow.active_run().info.run_id if mlflow else None
+        self.image_keys: list[str] = []  # the logged-image keys of the figures, in order
 
     @property
     def enabled(self) -> bool:
@@ -360,8 +569,24 @@ class Tracker:
             self.mlflow.log_metrics(clean, step=step)
 
     def log_figure(self, fig, name: str) -> None:
-        if self.enabled:
-            self.mlflow.log_figure(fig, name)
+        """Matplotlib figure ``fig`` as the PNG artifact ``name`` (``figures/hose.png``)
+        and as the logged image of key ``name`` without its suffix (``figures/hose``,
+        step 0), which the MLflow UI's chart view shows beside the same key of every
+        other run (an "Image grid" per key). One rendering serves both."""
+        if not self.enabled:
+            return
+        from PIL import Image
+
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / Path(name).name
+            fig.savefig(path)
+            folder = str(Path(name).parent)
+            self.mlflow.log_artifact(str(path), artifact_path=None if folder == "." else folder)
+            with Image.open(path) as image:
+                image.load()
+                self.mlflow.log_image(image, key=image_key(name), step=0, synchronous=True)
+        if image_key(name) not in self.image_keys:
+            self.image_keys.append(image_key(name))
 
     def log_text(self, text: str, name: str) -> None:
         if self.enabled:

@@ -44,6 +44,8 @@ def test_run_prints_a_summary_and_records_mlflow(first_run):
     assert {"config.yaml", "figures", "model", "results"} <= arts
     figs = {a.path for a in client.list_artifacts(run.info.run_id, "figures")}
     assert figs == {"figures/confusion_matrix.png", "figures/hose.png"}
+    images = {a.path.split("+")[0] for a in client.list_artifacts(run.info.run_id, "images")}
+    assert images == {"images/figures~confusion_matrix", "images/figures~hose"}  # comparable across runs
 
 
 def test_second_run_reuses_the_cached_trials(first_run):
@@ -55,6 +57,13 @@ def test_second_run_reuses_the_cached_trials(first_run):
     assert "simulated 0, from cache" in r.stdout
     _, runs = mlflow_runs(cwd)
     assert [x.data.params["detector.k"] for x in runs[-2:]] == ["4.0", "3"]
+    # told apart by name: what ran and the overrides given; the preset and overrides as tags
+    assert [x.info.run_name for x in runs[-2:]] == ["peg-franka-pybullet-tpem [experiment=smoke]",
+                                                    "peg-franka-pybullet-tpem [experiment=smoke,detector.k=3]"]
+    assert [x.data.tags["experiment"] for x in runs[-2:]] == ["smoke", "smoke"]
+    assert runs[-1].data.tags["overrides"] == "experiment=smoke detector.k=3"
+    assert runs[-1].data.tags["plugin.task"] == "peg" and runs[-1].data.tags["plugin.backend"] == "pybullet"
+    assert "workflowType=machine_learning&viewStateShareKey=framework" in r.stdout
 
 
 def test_corrupt_cache_file_is_reported_discarded_and_regenerated(first_run):
@@ -113,6 +122,9 @@ def test_multirun_sweep_makes_child_runs_of_one_parent(first_run):
     assert len(children) == 2 and len({c.data.tags["mlflow.parentRunId"] for c in children}) == 1
     parent = client.get_run(children[0].data.tags["mlflow.parentRunId"])
     assert parent.info.status == "FINISHED" and all(c.info.status == "FINISHED" for c in children)
+    # the same naming function as a plain run: what ran, then the job's overrides
+    assert sorted(c.info.run_name for c in children) == [
+        f"peg-franka-pybullet-tpem [experiment=smoke,detector.l={v},figures=false]" for v in (10, 5)]
 
 
 def test_a_feature_the_robot_cannot_feed_is_refused_before_simulating(cli):

@@ -87,3 +87,102 @@ def test_runs_started_at_once_on_a_new_store_are_all_recorded(tmp_path, monkeypa
     runs = client.search_runs([exp.experiment_id])
     assert sorted(r.info.run_id for r in runs) == sorted(ids)
     assert all(r.info.status == "FINISHED" for r in runs)
+
+
+def test_run_names_say_what_ran_and_the_overrides_that_tell_runs_apart():
+    from framework.tracking import NAME_LIMIT, name_run
+
+    base = "peg-franka-pybullet-tpem"
+    assert name_run(base, []) == base
+    assert name_run(base, ["experiment=smoke", "detector.k=3"]) == f"{base} [experiment=smoke,detector.k=3]"
+    # a choice the base already says, and settings that do not change results, are left out
+    assert name_run(base, ["task=peg", "robot=franka", "workers=1", "tracking.uri=sqlite:///x.db"]) == base
+    assert name_run("door_paper", ["experiment=door_paper", "dataset=door_haptics"]) == \
+        "door_paper [dataset=door_haptics]"
+    assert name_run(base, ["workers=2"], job=3) == f"{base} [job 3]"  # a sweep job with nothing else
+    long = name_run(base, [f"protocol.test.success={i}" for i in range(20)])
+    assert len(long) == NAME_LIMIT and long.endswith("\u2026]") and long.startswith(base + " [")
+
+
+def test_runs_with_other_overrides_get_other_names_and_launch_tags(store):
+    import mlflow
+
+    ids = []
+    for overrides in (["experiment=smoke"], ["experiment=smoke", "detector.k=3"]):
+        with tracked_run({}, uri=store, experiment="names", run_name="peg-franka-pybullet-tpem",
+                         overrides=overrides, tags={"experiment": "smoke"}) as tr:
+            pass
+        ids.append(tr.run_id)
+    client = mlflow.tracking.MlflowClient(tracking_uri=store)
+    a, b = (client.get_run(i) for i in ids)
+    assert a.info.run_name == "peg-franka-pybullet-tpem [experiment=smoke]"
+    assert b.info.run_name == "peg-franka-pybullet-tpem [experiment=smoke,detector.k=3]"
+    assert b.data.tags["overrides"] == "experiment=smoke detector.k=3" and b.data.tags["experiment"] == "smoke"
+    with tracked_run({}, uri=store, experiment="names", run_name="door_paper") as tr:
+        pass
+    plain = client.get_run(tr.run_id)
+    assert plain.info.run_name == "door_paper"
+    assert plain.data.tags["experiment"] == "none" and plain.data.tags["overrides"] == "none"
+
+
+def _figure():
+    from framework.plotting import plt
+
+    fig, ax = plt.subplots(figsize=(2, 2))
+    ax.plot([0, 1], [0, 1])
+    return fig
+
+
+def test_the_experiment_opens_on_a_runs_view_with_the_key_columns_and_figure_grids(store):
+    import json
+
+    import mlflow
+
+    from framework.tracking import KIND_TAG, VIEW_TAG, view_url
+
+    with tracked_run({"detector": {"_target_": "x.Y", "k": 3.0, "l": 20}}, uri=store, experiment="view") as tr:
+        tr.log_figure(_figure(), "figures/hose.png")
+    client = mlflow.tracking.MlflowClient(tracking_uri=store)
+    exp = client.get_experiment_by_name("view")
+    assert exp.tags[KIND_TAG] == "custom_model_development"
+    envelope = json.loads(exp.tags[VIEW_TAG])
+    assert envelope["name"] and isinstance(envelope["createdAt"], int)
+    state = json.loads(envelope["state"])
+    columns = state["selectedColumns"]
+    for col in ("metrics.`missed_failures`", "metrics.`false_alarms`", "metrics.`latency_median`",
+                "tags.`plugin.task`", "tags.`plugin.robot`", "tags.`plugin.detector`", "tags.`experiment`",
+                "params.`detector.k`", "params.`detector.l`"):
+        assert col in columns, col
+    assert "params.`detector._target_`" not in columns
+    order = state["columnOrder"]  # name first, then the key metrics in their order, plugins, params
+    assert order[0] == "attributes.`Run Name`" and order.index("metrics.`missed_failures`") < \
+        order.index("metrics.`false_alarms`") < order.index("tags.`plugin.task`") < order.index("params.`detector.k`")
+    cards = {c["uuid"]: c for c in state["compareRunCharts"]}
+    image = next(c for c in cards.values() if c["type"] == "IMAGE")
+    assert image["imageKeys"] == ["figures/hose"] and image["showRunParams"] is False
+    assert {c["metricKey"] for c in cards.values() if c["type"] == "BAR"} >= {"missed_failures", "false_alarms"}
+    sections = {x["uuid"] for x in state["compareRunSections"]}
+    assert all(c["metricSectionId"] in sections for c in cards.values())
+    assert view_url(exp.experiment_id).endswith(
+        f"#/experiments/{exp.experiment_id}/runs?workflowType=machine_learning&viewStateShareKey=framework")
+    # a second run adds only what is new, keeping what is there
+    with tracked_run({"detector": {"k": 3.0, "nu": 0.1}}, uri=store, experiment="view"):
+        pass
+    again = json.loads(json.loads(client.get_experiment(exp.experiment_id).tags[VIEW_TAG])["state"])
+    assert again["selectedColumns"] == columns + ["params.`detector.nu`"]
+    assert again["compareRunCharts"] == state["compareRunCharts"]
+
+
+def test_figures_are_logged_as_png_artifacts_and_as_images_comparable_across_runs(store):
+    import mlflow
+
+    with tracked_run({}, uri=store, experiment="figures") as tr:
+        tr.log_figure(_figure(), "figures/confusion_matrix.png")
+    client = mlflow.tracking.MlflowClient(tracking_uri=store)
+    assert [a.path for a in client.list_artifacts(tr.run_id, "figures")] == ["figures/confusion_matrix.png"]
+    images = [a.path for a in client.list_artifacts(tr.run_id, "images")]
+    # the key's logged image (what the UI's image grid reads): a PNG and its compressed copy, at step 0
+    assert len(images) == 2 and all(p.startswith("images/figures~confusion_matrix+step+0+") for p in images)
+    assert {p.rsplit(".", 1)[1] for p in images} == {"png", "webp"}
+    assert client.get_run(tr.run_id).data.tags["mlflow.loggedImages"] == "True"
+    assert tr.image_keys == ["figures/confusion_matrix"]

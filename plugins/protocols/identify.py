@@ -92,7 +92,10 @@ class Identify(Protocol):
         self._seed = ctx.seed if self.seed is None else self.seed
 
     def run_name(self) -> str:
-        return f"identify-{self._names['source']}-{self._names['detector']}"
+        """``identify-`` and what ran: task, robot, backend (or the dataset) and detector."""
+        n = self._names
+        parts = [n[k] for k in ("source", "robot", "backend") if k in n]
+        return "-".join(["identify", *parts, n["detector"]])
 
     def tags(self) -> dict[str, str]:
         return {f"plugin.{k}": v for k, v in self._names.items()}

@@ -65,7 +65,11 @@ class TrainTest(Protocol):
         self._names = dict(source.names, feature=self._feature.plugin_name, detector=self._detector.plugin_name)
 
     def run_name(self) -> str:
-        return f"{self._names['task']}-{self._names['detector']}"
+        """What ran: task, robot, backend and detector (``peg-franka-pybullet-tpem``); a
+        dataset's trials: dataset and detector. The core adds the overrides."""
+        n = self._names
+        parts = [n["dataset"]] if "dataset" in n else [n["task"], n["robot"], n["backend"]]
+        return "-".join([*parts, n["detector"]])
 
     def tags(self) -> dict[str, str]:
         return {f"plugin.{k}": v for k, v in self._names.items()}
