@@ -124,7 +124,7 @@ def test_multirun_sweep_makes_child_runs_of_one_parent(first_run):
     assert parent.info.status == "FINISHED" and all(c.info.status == "FINISHED" for c in children)
     # the same naming function as a plain run: what ran, then the job's overrides
     assert sorted(c.info.run_name for c in children) == [
-        f"peg-franka-pybullet-tpem [experiment=smoke,detector.l={v},figures=false]" for v in (10, 5)]
+        f"peg-franka-pybullet-tpem [experiment=smoke,detector.l={v},figures=False]" for v in (10, 5)]
 
 
 def test_a_feature_the_robot_cannot_feed_is_refused_before_simulating(cli):
