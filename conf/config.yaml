@@ -17,6 +17,8 @@ seed: 0                 # the experiment's one seed: every trial's seed derives 
                         # outcome; every plugin parameter named `seed` follows it unless set (${seed})
 workers: 2              # processes that simulate trials (and fit detectors in the paper protocols)
 figures: true           # log figures (confusion matrix, hose) to MLflow
+caveat: null            # why this preset's rates and figures are not meaningful (experiment=smoke): printed
+                        # under the summary and tagged `caveat` (and `meaningful: false`) in MLflow
 
 cache:
   dir: ${oc.env:FRAMEWORK_CACHE,.framework_cache}   # generated trials, keyed by config and seed

@@ -4,9 +4,11 @@ exit status 2."""
 from __future__ import annotations
 
 import contextlib
+import os
 import re
 import signal
 import sys
+import time
 import traceback
 import warnings
 from pathlib import Path
@@ -241,8 +243,9 @@ def _task(cfg) -> None:
     from framework.tracking import hydra_sweep, one_line
 
     sweep = hydra_sweep()
+    _unwind_on_signals()
     try:
-        run_experiment(cfg)
+        run_experiment(cfg, started=STARTED)
     except FrameworkError as exc:
         if sweep is None:
             _fail(str(exc))
@@ -253,6 +256,10 @@ def _task(cfg) -> None:
             _fail(message)
         _job_failed(cfg, sweep, message, mistake=True)
     except Exception as exc:
+        from framework.tracking import Interrupted, received
+
+        if received() is not None:  # an error the signal caused (an import it cut short)
+            raise Interrupted(received()) from exc
         if sweep is None:
             raise
         traceback.print_exc()
@@ -302,17 +309,61 @@ def _warning_line(message, category, filename, lineno, line=None) -> str:
     return f"warning: {message}\n"
 
 
-def main(argv: list[str] | None = None) -> None:
-    """The command line: SIGTERM unwinds like Ctrl-C, and either ends in one line with
-    exit status 130 (SIGINT) or 143 (SIGTERM); a sweep with failed jobs exits non-zero."""
-    from framework.tracking import raise_interrupt
+#: ``time.perf_counter()`` when the command started (``framework.__main__``; else when
+#: ``main`` was called): the summary's time line counts from here
+STARTED: float | None = None
+#: SIGINT and SIGTERM, the signals that stop the command
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: whether ``main`` runs (and owns the signal handlers)
+_IN_MAIN = False
 
-    with contextlib.suppress(ValueError):  # not the main thread
-        signal.signal(signal.SIGTERM, raise_interrupt)
+
+def exit_at_once(signum, frame) -> None:
+    """The signal handler while the command starts (imports, Hydra's composition, the
+    checks): nothing needs cleaning up yet, so one line and exit 128 + the signal, at
+    once; an interrupt raised inside an import would become that import's error and
+    traceback (numpy turns it into an ImportError)."""
+    with contextlib.suppress(Exception):
+        sys.stdout.flush()
+    os.write(2, f"interrupted by {signal.Signals(signum).name}\n".encode())
+    os._exit(128 + int(signum))
+
+
+def _handle_signals(handler) -> dict:
+    """Install ``handler`` for SIGINT and SIGTERM (the main thread only); the previous ones."""
+    previous = {}
+    for signum in _SIGNALS:
+        with contextlib.suppress(ValueError):  # not the main thread
+            previous[signum] = signal.signal(signum, handler)
+    return previous
+
+
+def _unwind_on_signals() -> None:
+    """From the run on (``_task``): SIGINT and SIGTERM raise an interrupt that unwinds
+    the run (its workers terminated, its trials cached, its MLflow run ended KILLED)."""
+    if _IN_MAIN:
+        from framework.tracking import raise_interrupt
+
+        _handle_signals(raise_interrupt)
+
+
+def main(argv: list[str] | None = None, started: float | None = None) -> None:
+    """The command line. A signal while it starts exits at once (``exit_at_once``); once
+    a run has begun SIGINT and SIGTERM unwind it. Either ends in one line with exit status
+    130 (SIGINT) or 143 (SIGTERM); a sweep with failed jobs exits non-zero."""
+    global STARTED, _IN_MAIN
+    STARTED = time.perf_counter() if started is None else started
+    previous = _handle_signals(exit_at_once)
+    _IN_MAIN = True
     try:
         _main(argv)
     except KeyboardInterrupt as exc:
         _interrupted(exc)
+    finally:
+        _IN_MAIN = False
+        for signum, handler in previous.items():
+            with contextlib.suppress(ValueError, TypeError):
+                signal.signal(signum, handler)
     if _FAILED_JOBS:
         sys.exit(2 if all(mistake for _, mistake in _FAILED_JOBS) else 1)
 

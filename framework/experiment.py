@@ -290,6 +290,19 @@ def check_store(tracking) -> None:
                    "tracking.uri=sqlite:///<a writable folder>/mlflow.db, or tracking=none")
 
 
+def run_times(metrics: dict, started: float, begun: float, checked: float, opened: float, ran: float,
+              now: float) -> dict[str, float]:
+    """The time metrics of a run (s) from ``time.perf_counter()`` marks: the command
+    ``started``, the experiment ``begun``, ``checked``, the MLflow run ``opened``, the
+    protocol ``ran``, ``now``. ``time_startup_s`` (imports, Hydra's composition),
+    ``time_checks_s`` (plugins built, everything checked before simulating),
+    ``time_store_s`` (the MLflow store opened, stale runs closed, params logged; after the
+    protocol: the metrics logged, the run closed) and ``time_total_s``; the protocol's own
+    phases (``time_<phase>_s`` of its metrics) fall between ``opened`` and ``ran``."""
+    return {"time_startup_s": begun - started, "time_checks_s": checked - begun,
+            "time_store_s": (opened - checked) + (now - ran), "time_total_s": now - started}
+
+
 class RunInterrupted(KeyboardInterrupt):
     """An experiment stopped by a signal (Ctrl-C, SIGTERM); its run has ended KILLED.
     ``str()`` is the one line the command line prints."""
@@ -304,13 +317,17 @@ class RunInterrupted(KeyboardInterrupt):
         return f"interrupted by {self.signum.name}: {run}; simulated trials are cached"
 
 
-def run_experiment(cfg: DictConfig) -> dict[str, Any]:
+def run_experiment(cfg: DictConfig, started: float | None = None) -> dict[str, Any]:
     """Build the protocol, check it, run it in one MLflow run and print its summary.
     Returns ``metrics``, ``run_id``, ``protocol`` and the protocol's own ``outputs()``.
-    A signal while it runs raises ``RunInterrupted`` once the run has ended KILLED."""
-    from framework.tracking import hydra_sweep, signal_of, tracked_run
+    A signal while it runs raises ``RunInterrupted`` once the run has ended KILLED.
+    ``started`` (``time.perf_counter()`` when the command started; default: now) is where
+    the time metrics count from (``run_times``)."""
+    from framework.tracking import clear_received, hydra_sweep, received, signal_of, tracked_run
 
+    clear_received()
     t_start = time.perf_counter()
+    started = t_start if started is None else started
     ctx = Context(cfg)
     protocol = ctx.build("protocol")
     protocol.check(ctx)  # everything checkable before any simulation
@@ -319,19 +336,32 @@ def run_experiment(cfg: DictConfig) -> dict[str, Any]:
     _warn_ignored(cfg, ctx.used, protocol.plugin_name)
     tracking = cfg.tracking
     experiment = tracking.get("experiment", "framework")
+    caveat = cfg.get("caveat")
+    tags = {"protocol": protocol.plugin_name, **protocol.tags(),
+            **({"caveat": str(caveat), "meaningful": "false"} if caveat else {})}
+    marks = [started, t_start, time.perf_counter()]
     try:
         with tracked_run(logged_config(cfg, ctx.used), uri=tracking.get("uri"), experiment=experiment,
-                         run_name=protocol.run_name(), tags={"protocol": protocol.plugin_name, **protocol.tags()},
+                         run_name=protocol.run_name(), tags=tags,
                          enabled=tracking.get("enabled", True), sweep=hydra_sweep()) as tracker:
             ctx.tracker = tracker
+            marks.append(time.perf_counter())
             metrics = dict(protocol.run(ctx) or {})
-            metrics["time_total_s"] = time.perf_counter() - t_start
+            marks.append(time.perf_counter())
+            metrics.update(run_times(metrics, *marks, time.perf_counter()))
             tracker.log_metrics(metrics)
             run_id = tracker.run_id
-    except KeyboardInterrupt as exc:
+    except BaseException as exc:
+        # an interrupt, or an error a signal caused (an import the signal cut short)
+        if not isinstance(exc, KeyboardInterrupt) and (received() is None or isinstance(exc, SystemExit)):
+            raise
         run = ctx.tracker.run_id if ctx.tracker is not None else None
-        raise RunInterrupted(signal_of(exc), run, ctx.trials_done, ctx.trials_requested) from exc
+        signum = signal_of(exc) if isinstance(exc, KeyboardInterrupt) else received()
+        raise RunInterrupted(signum, run, ctx.trials_done, ctx.trials_requested) from exc
+    metrics.update(run_times(metrics, *marks, time.perf_counter()))  # the summary's: with closing the run
     print(protocol.summary(metrics))
+    if caveat:
+        print(f"caveat           {caveat}")
     if run_id:
         import mlflow
 

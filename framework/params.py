@@ -19,6 +19,16 @@ def _number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
+def show(value) -> str:
+    """A parameter value as the summary prints and MLflow logs it, the same whether it
+    came from a YAML file or the command line: a whole float as an integer (``4.0`` and
+    ``4`` both ``4``; Hydra gives ``detector.k=3`` as an int), other floats in their
+    shortest exact form (``0.05``, ``1e-06``), anything else as ``str``."""
+    if isinstance(value, float) and math.isfinite(value) and value.is_integer() and abs(value) < 1e15:
+        return str(int(value))
+    return str(value)
+
+
 def positive(v) -> str | None:
     return None if _number(v) and v > 0 else "a finite number > 0"
 

@@ -99,10 +99,28 @@ class Interrupted(KeyboardInterrupt):
         super().__init__(self.signum.name)
 
 
+#: the signal ``raise_interrupt`` last turned into an ``Interrupted`` (None: none yet)
+_received: signal.Signals | None = None
+
+
 def raise_interrupt(signum, frame) -> None:
-    """A signal handler (for SIGTERM): the signal as an ``Interrupted``, so that what is
-    running unwinds as from Ctrl-C and its run ends KILLED."""
+    """A signal handler (SIGTERM; SIGINT in the command line's runs): the signal as an
+    ``Interrupted``, so that what is running unwinds as from Ctrl-C and its run ends
+    KILLED. The signal is remembered (``received``): code that turns the interrupt into
+    another exception (a C extension interrupted while it imports) still ends KILLED."""
+    global _received
+    _received = signal.Signals(signum)
     raise Interrupted(signum)
+
+
+def received() -> signal.Signals | None:
+    """The signal ``raise_interrupt`` has raised since ``clear_received``, if any."""
+    return _received
+
+
+def clear_received() -> None:
+    global _received
+    _received = None
 
 
 def signal_of(exc: BaseException) -> signal.Signals:
@@ -259,7 +277,10 @@ def tracked_run(config: dict, uri: str | None = None, experiment: str = "framewo
         end("KILLED", f"interrupted by {signal_of(exc).name}")
         raise
     except BaseException as exc:
-        end("FAILED", one_line(exc))
+        if received() is not None and not isinstance(exc, SystemExit):  # an interrupt turned into another error
+            end("KILLED", f"interrupted by {received().name}")
+        else:
+            end("FAILED", one_line(exc))
         raise
     else:
         end("FINISHED", None)
@@ -349,7 +370,9 @@ class Tracker:
             return
         import yaml
 
-        params = {k: ("None" if v is None else str(v))[:6000] for k, v in flatten(config).items()}
+        from framework.params import show
+
+        params = {k: ("None" if v is None else show(v))[:6000] for k, v in flatten(config).items()}
         self.mlflow.log_params(params)
         if file:
             self.mlflow.log_text(yaml.safe_dump(config, sort_keys=False), "config.yaml")

@@ -35,7 +35,7 @@ def test_run_prints_a_summary_and_records_mlflow(first_run):
     assert len(runs) == 1
     run = runs[0]
     assert run.info.status == "FINISHED"
-    assert run.data.params["detector.k"] == "4.0" and run.data.params["task._target_"].endswith("PegTask")
+    assert run.data.params["detector.k"] == "4" and run.data.params["task._target_"].endswith("PegTask")
     assert run.data.params["seed"] == "0" and run.data.params["protocol.train.success"] == "3"
     assert run.data.tags["protocol"] == "train_test" and not [k for k in run.data.params if k.startswith("dataset")]
     for m in ("missed_failures", "false_alarms", "accuracy", "time_total_s"):
@@ -54,7 +54,7 @@ def test_second_run_reuses_the_cached_trials(first_run):
     assert r.returncode == 0, r.stderr[-3000:]
     assert "simulated 0, from cache" in r.stdout
     _, runs = mlflow_runs(cwd)
-    assert [x.data.params["detector.k"] for x in runs[-2:]] == ["4.0", "3"]
+    assert [x.data.params["detector.k"] for x in runs[-2:]] == ["4", "3"]
 
 
 def test_corrupt_cache_file_is_reported_discarded_and_regenerated(first_run):

@@ -23,6 +23,7 @@ from framework.compat import check_pair
 from framework.errors import ConfigError
 from framework.experiment import outcome_counts
 from framework.interfaces import Protocol
+from framework.params import show
 from framework.trial import describe_unachieved, is_success, split_unachieved
 
 
@@ -86,10 +87,13 @@ class TrainTest(Protocol):
         detector.fit(train_x, labels)
         t_fit = time.perf_counter() - t0
 
+        t0 = time.perf_counter()
         self._results = evaluation.judge(detector, test_x)
         self._matrix = evaluation.confusion_matrix(self._results, source.outcomes)
         metrics = evaluation.metrics(self._results)
-        metrics.update({"time_trials_s": t_trials, "time_fit_s": t_fit, **source.metrics()})
+        t_judge = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        metrics.update({"time_trials_s": t_trials, "time_fit_s": t_fit, "time_judge_s": t_judge, **source.metrics()})
         # a rate over an outcome the test set lacks is undefined: said, never logged as a number
         self._undefined = evaluation.warn_undefined(metrics, int(metrics.get("unachieved", 0)))
         if self._undefined:
@@ -99,6 +103,7 @@ class TrainTest(Protocol):
         tracker.log_model(detector, feature)
         if ctx.figures and tracker.enabled:
             self._log_figures(tracker, test_x)
+        metrics["time_logging_s"] = time.perf_counter() - t0  # results, model and figures to MLflow
         return metrics
 
     def _log_figures(self, tracker, test_x) -> None:
@@ -124,7 +129,7 @@ class TrainTest(Protocol):
 
     def summary(self, metrics: dict[str, float]) -> str:
         names, source, detector = self._names, self._source, self._detector
-        params = ", ".join(f"{k}={v}" for k, v in detector.get_params().items())
+        params = ", ".join(f"{k}={show(v)}" for k, v in detector.get_params().items())
 
         def counts(c):
             return f"{sum(c.values())} ({', '.join(f'{n} {o}' for o, n in c.items())})"
@@ -135,8 +140,7 @@ class TrainTest(Protocol):
             f"detector    {params}",
             f"trials      train {counts(source.train_counts)}; test {counts(source.test_counts)}",
             *source.describe(),
-            f"time        trials {metrics['time_trials_s']:.1f} s, features and fit {metrics['time_fit_s']:.1f} s, "
-            f"total {metrics['time_total_s']:.1f} s",
+            f"time        {time_line(metrics)}",
             "",
             evaluation.format_confusion(self._matrix, source.outcomes),
             "",
@@ -339,6 +343,27 @@ def _results_csv(results) -> str:
     w.writeheader()
     w.writerows(rows)
     return buf.getvalue()
+
+
+#: (metric, label) of every phase of a run, in order: together they take ``time_total_s``
+TIME_PHASES = (("time_startup_s", "startup"), ("time_checks_s", "checks"), ("time_store_s", "MLflow store"),
+               ("time_trials_s", "trials"), ("time_fit_s", "features and fit"), ("time_judge_s", "judging"),
+               ("time_logging_s", "results and figures"))
+
+
+def time_line(metrics: dict) -> str:
+    """Every phase of the run and the total, in s to 0.1 s, rounded so that the listed
+    phases add up to the listed total (largest remainders); phases not measured (a run
+    without the command line has no startup) are left out."""
+    phases = [(label, metrics[k]) for k, label in TIME_PHASES if k in metrics]
+    total = metrics.get("time_total_s", sum(v for _, v in phases))
+    tenths = [int(v * 10) for _, v in phases]
+    rest = round(total * 10) - sum(tenths)
+    order = sorted(range(len(phases)), key=lambda i: phases[i][1] * 10 - tenths[i], reverse=True)
+    for i in order[:max(0, rest)]:
+        tenths[i] += 1
+    parts = [f"{label} {t / 10:.1f} s" for (label, _), t in zip(phases, tenths)]
+    return ", ".join(parts) + f"; total {sum(tenths) / 10:.1f} s"
 
 
 def _pct(n: float, d: float, outcome: str) -> str:
