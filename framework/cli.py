@@ -47,17 +47,20 @@ def help_text(argv: list[str] | None = None) -> str:
     plugins = registry.load_plugins()
     lines = [USAGE, "config groups (GROUP=OPTION) and their options:"]
     dirs = [CONF_DIR, *(d for d in config_dirs(argv or []) if d.is_dir())]
+    wide = max(map(len, GROUPS))  # the columns fit the longest name
     for group in GROUPS:
         opts = sorted(set().union(*(registry.options(group, d) for d in dirs)))
-        lines.append(f"  {group:<10} {', '.join(opts) if opts else '(none installed)'}")
+        lines.append(f"  {group:<{wide}}  {', '.join(opts) if opts else '(none installed)'}")
     lines.append("")
     lines.append("installed plugins (entry-point groups framework.<kind>s):")
-    for kind, infos in plugins.items():
-        for name, info in sorted(infos.items()):
-            state = info.value if info.cls is not None else f"FAILED TO IMPORT: {info.error}"
-            lines.append(f"  {kind:<10} {name:<14} {state}  [{info.dist}]")
+    rows = [(kind, name, info.value if info.cls is not None else f"FAILED TO IMPORT: {info.error}", info.dist)
+            for kind, infos in plugins.items() for name, info in sorted(infos.items())]
+    # a failed import's message is left out of the widths: it would push every row far right
+    widths = [max((len(r[i]) for r in rows if i < 2 or not r[2].startswith("FAILED")), default=0) for i in range(3)]
+    for kind, name, state, dist in rows:
+        lines.append(f"  {kind:<{widths[0]}}  {name:<{widths[1]}}  {state:<{widths[2]}}  [{dist}]")
     lines.append("")
-    lines.append("Each option's parameters: python -m framework GROUP=OPTION --cfg job")
+    lines.append("Each option's parameters, with their units: python -m framework GROUP=OPTION --cfg job")
     lines.append("Hydra's own flags (--multirun, --cfg, --info, ...): python -m framework --hydra-help")
     return "\n".join(lines)
 
@@ -177,6 +180,25 @@ def check_overrides(argv: list[str]) -> None:
                 _fail(f"unknown {m['group']} {value!r}; available: {', '.join(known) or 'none'}")
 
 
+#: Hydra's flags that choose what the command does (its spellings); Hydra takes one at most
+_MODES = {"--run": ("--run", "-r"), "--multirun": ("--multirun", "-m"), "--cfg": ("--cfg", "-c"),
+          "--info": ("--info", "-i"), "--shell-completion": ("--shell-completion", "-sc")}
+
+
+def check_modes(argv: list[str]) -> None:
+    """Two of Hydra's mode flags (``-m`` and ``--cfg job``): one line saying what each
+    does and what to run instead, not Hydra's ValueError traceback."""
+    given = [mode for mode, spellings in _MODES.items()
+             if any(a in spellings or a.startswith(tuple(f"{s}=" for s in spellings if s.startswith("--")))
+                    for a in argv)]
+    if len(given) < 2:
+        return
+    if set(given) == {"--multirun", "--cfg"}:
+        _fail("--cfg prints the config of one run and cannot be combined with --multirun (-m); allowed: drop -m and "
+              "give one value of each swept override, e.g. python -m framework detector.k=3 --cfg job")
+    _fail(f"{' and '.join(given)} cannot be combined; allowed: one of {', '.join(_MODES)}")
+
+
 def precompose(argv: list[str]) -> None:
     """Compose once before Hydra's own run so that a bad override (a key that does not
     exist, a type mismatch, bad syntax) is one line, not Hydra's report. Skipped for
@@ -200,6 +222,53 @@ def precompose(argv: list[str]) -> None:
         _fail(first or type(exc).__name__)
     finally:
         GlobalHydra.instance().clear()
+
+
+def _cfg_job(argv: list[str]) -> bool:
+    """Whether ``argv`` asks for ``--cfg job`` (``-c job``, ``--cfg=job``), without
+    ``--package`` (which Hydra prints itself)."""
+    if any(a in ("-p", "--package") or a.startswith("--package=") for a in argv):
+        return False
+    pairs = zip(argv, [*argv[1:], ""])
+    return "--cfg=job" in argv or any(a in ("--cfg", "-c") and b == "job" for a, b in pairs)
+
+
+def print_job_config(argv: list[str]) -> None:
+    """``--cfg job``: the composed config as Hydra prints it, each key followed by the
+    comment (units, meaning) its YAML file gives it (framework.annotate); ``--resolve``
+    resolves the interpolations. A bad override is one line."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from omegaconf import OmegaConf, open_dict
+
+    from framework.annotate import annotate, config_notes
+
+    rest, flagged = _without_config_dir(argv)
+    drop, skip = set(), False
+    for i, a in enumerate(rest):
+        if a in ("--cfg", "-c") and i + 1 < len(rest) and rest[i + 1] == "job":
+            drop |= {i, i + 1}
+        elif a in ("--cfg=job", "--resolve"):
+            drop.add(i)
+    rest = [a for i, a in enumerate(rest) if i not in drop]
+    overrides = [a for a in rest if not a.startswith(("hydra.", "hydra/"))]
+    entries = _searchpath(rest) + [f"file://{d.resolve()}" for d in flagged]
+    if entries:
+        overrides.append(f"hydra.searchpath=[{','.join(entries)}]")
+    try:
+        GlobalHydra.instance().clear()
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
+            cfg = compose("config", overrides=overrides, return_hydra_config=True)
+        choices = dict(OmegaConf.to_container(cfg.hydra.runtime.choices))
+        with open_dict(cfg):
+            del cfg["hydra"]
+        text = OmegaConf.to_yaml(cfg, resolve="--resolve" in argv)
+    except Exception as exc:  # hydra's errors for user overrides
+        _fail(" ".join(str(exc).split("\n")[:2]).strip() or type(exc).__name__)
+    finally:
+        GlobalHydra.instance().clear()
+    dirs = [CONF_DIR, *(d for d in config_dirs(argv) if d.is_dir())]
+    print(annotate(text, config_notes(dirs, choices)), end="")
 
 
 def check_output_dir(argv: list[str]) -> None:
@@ -379,9 +448,13 @@ def _main(argv: list[str] | None) -> None:
         print(help_text(argv))
         return
     argv = ["--help" if a == "--hydra-help" else a for a in argv]
+    check_modes(argv)
     check_overrides(argv)
     argv = with_working_conf(argv)
     registry.register_configs(CONF_DIR)
+    if _cfg_job(argv):
+        print_job_config(argv)
+        return
     precompose(argv)
     check_output_dir(argv)
 

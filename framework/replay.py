@@ -217,10 +217,17 @@ def replay(feature, detector, trial: Trial, speed: float = math.inf,
     return ReplayResult(np.asarray(x.t, float), alarms, onsets, update_s)
 
 
+def plain_text(doc: str) -> str:
+    """A docstring as a terminal shows it: reST's inline literals (````x````) as plain x."""
+    import re
+
+    return re.sub(r"``([^`]+)``", r"\1", doc)
+
+
 def main(argv: list[str] | None = None) -> None:
     argv = list(sys.argv[1:] if argv is None else argv)
     if any(a in ("-h", "--help") for a in argv):
-        print(__doc__)
+        print(plain_text(__doc__))
         return
     try:
         opts, overrides = parse_args(argv)

@@ -336,12 +336,20 @@ def _tally(trials) -> dict[str, int]:
     return out
 
 
+#: the unit of each column of results/trials.csv that has one (its name gets ``_<unit>``)
+CSV_UNITS = {"first_alarm": "s", "onset": "s", "latency": "s"}
+
+
 def _results_csv(results) -> str:
+    """One row per test trial; times in s to 0.1 ms (the samples are 1 ms or more apart),
+    the unit in the column's name (``latency_s``), an empty cell where there is none."""
     buf = io.StringIO()
     rows = [r.as_row() for r in results]
-    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
-    w.writeheader()
-    w.writerows(rows)
+    names = list(rows[0])
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow([f"{n}_{CSV_UNITS[n]}" if n in CSV_UNITS else n for n in names])
+    for row in rows:
+        w.writerow(["" if v is None else f"{v:.4f}" if isinstance(v, float) else v for v in row.values()])
     return buf.getvalue()
 
 
