@@ -1,5 +1,6 @@
 """End to end: the CLI on the shrunk `smoke` experiment, MLflow writing to a temporary
 store in the test's working directory."""
+import re
 from pathlib import Path
 
 import pytest
@@ -44,6 +45,41 @@ def test_run_prints_a_summary_and_records_mlflow(first_run):
     assert {"config.yaml", "figures", "model", "results"} <= arts
     figs = {a.path for a in client.list_artifacts(run.info.run_id, "figures")}
     assert figs == {"figures/confusion_matrix.png", "figures/hose.png"}
+    # smoke's 3 training trials are too few: the summary and the run say its rates mean nothing
+    caveats = [line for line in out.splitlines() if line.startswith("caveat ")]
+    assert len(caveats) == 1 and "not meaningful" in caveats[0], out
+    assert run.data.tags["meaningful"] == "false" and "not meaningful" in run.data.tags["caveat"]
+    assert "detector    k=4, l=20," in out  # not 4.0: as detector.k=4 on the command line prints it
+
+
+def test_the_time_line_lists_every_phase_and_adds_up(first_run):
+    import re
+
+    _, r = first_run
+    line = next(x for x in r.stdout.splitlines() if x.startswith("time "))
+    parts, total = line.split("; total ")
+    phases = dict((m[0], float(m[1])) for m in re.findall(r"([a-zA-Z][a-zA-Z ]*?) (\d+\.\d) s", parts[4:]))
+    assert list(phases) == ["startup", "checks", "MLflow store", "trials", "features and fit", "judging",
+                            "results and figures"], line
+    assert round(sum(phases.values()) * 10) == round(float(total.split()[0]) * 10), line
+    assert phases["startup"] > 0 and phases["MLflow store"] > 0 and phases["results and figures"] > 0, line
+
+
+def test_the_trials_table_is_rounded_with_units_in_its_header(first_run):
+    import csv
+    import io
+
+    cwd, _ = first_run
+    client, runs = mlflow_runs(cwd)
+    path = client.download_artifacts(runs[0].info.run_id, "results/trials.csv", str(cwd))
+    rows = list(csv.DictReader(io.StringIO(Path(path).read_text())))
+    assert list(rows[0]) == ["label", "seed", "judged_failed", "first_alarm_s", "onset_s", "latency_s"]
+    failed = [r for r in rows if r["label"] != "success"]
+    assert len(rows) == 6 and all(r["onset_s"] for r in failed)
+    for r in rows:
+        for k in ("first_alarm_s", "onset_s", "latency_s"):
+            assert r[k] == "" or len(r[k].split(".")[1]) == 4, r
+    assert all(r["onset_s"] == "" for r in rows if r["label"] == "success")
 
 
 def test_second_run_reuses_the_cached_trials(first_run):
@@ -100,6 +136,59 @@ def test_help_lists_groups_and_plugins(cli):
     for text in ("robot", "backend", "task", "feature", "detector", "protocol", "tracking", "experiment",
                  "tpem", "peg", "franka", "pybullet", "skill_frame", "train_test", "door_paper", "mlflow ui"):
         assert text in r.stdout
+    # the columns line up however long a name is (kitting_multimodal, lstm_dagmm)
+    rows = r.stdout.split("installed plugins")[1].splitlines()[1:]
+    rows = [x for x in rows if x.startswith("  ") and "[" in x]
+    assert len(rows) > 40
+    starts = {tuple(m.start() for m in re.finditer(r"(?<=  )[^ ]", x)) for x in rows}  # where each column starts
+    assert len(starts) == 1 and len(next(iter(starts))) == 4, rows
+    groups = [x for x in r.stdout.split("options:")[1].split("installed plugins")[0].splitlines() if x.strip()]
+    assert len({tuple(m.start() for m in re.finditer(r"(?<=  )[^ ]", x)) for x in groups}) == 1, groups
+
+
+def test_cfg_job_prints_the_config_with_the_units_of_its_yaml_files(cli):
+    import yaml
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from omegaconf import OmegaConf
+
+    from framework import registry
+    from framework.cli import CONF_DIR
+
+    r = cli("experiment=smoke", "detector.k=3", "--cfg", "job")
+    assert r.returncode == 0 and not r.stderr.strip(), r.stderr
+    out = r.stdout
+    for text in ("  clearance: 0.0001  # m, diametral clearance", "  k: 3  # z-score threshold",
+                 "  segment_duration: 0.05  # s;", "seed: 0  # the experiment's one seed", "  push_force: 15.0  # N,",
+                 "  cart_stiffness_rot: 150.0  # N m/rad"):
+        assert text in out, out
+    # the same config as Hydra's own --cfg job (comments aside)
+    registry.register_configs(CONF_DIR)
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
+        cfg = compose("config", overrides=["experiment=smoke", "detector.k=3"])
+    GlobalHydra.instance().clear()
+    assert yaml.safe_load(out) == yaml.safe_load(OmegaConf.to_yaml(cfg))
+    assert "_target_: plugins.detectors.tpem.TPEM" in out and "cache.dir" not in out
+    assert not (cli.cwd / "cache").exists() and not (cli.cwd / "mlflow.db").exists()
+
+
+def test_cfg_job_with_a_sweep_or_a_bad_override_is_one_line(cli):
+    r = cli("-m", "detector.k=3,4", "--cfg", "job")
+    _one_line_error(r, "--cfg", "--multirun (-m)", "detector.k=3 --cfg job")
+    r = cli("--info", "-m")
+    _one_line_error(r, "--multirun and --info cannot be combined")
+    r = cli("detector.nope=1", "--cfg", "job")
+    _one_line_error(r, "nope")
+
+
+def test_replay_help_is_plain_text():
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "framework.replay", "--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and "run_id=<id>" in r.stdout
+    assert "``" not in r.stdout and "Monitor.update" in r.stdout
 
 
 def test_multirun_sweep_makes_child_runs_of_one_parent(first_run):

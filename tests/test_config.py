@@ -71,3 +71,60 @@ def test_yaml_matches_the_plugin_signature(path: Path):
         if key != "_target_":
             expected = list(defaults[key]) if isinstance(defaults[key], tuple) else defaults[key]
             assert value == expected, f"{path.name}: {key}={value!r}, constructor default {expected!r}"
+
+
+# -- what a person reads: parameter values, the time line, --cfg job's units ----------------
+def test_parameter_values_print_alike_from_yaml_and_command_line():
+    from framework.params import show
+
+    assert show(4.0) == show(4) == "4" and show(3) == "3"
+    assert show(0.05) == "0.05" and show(1e-06) == "1e-06" and show(2.5e20) == "2.5e+20"
+    assert show(True) == "True" and show("20ms") == "20ms" and show(None) == "None" and show(float("nan")) == "nan"
+
+
+def test_the_time_line_adds_up_after_rounding():
+    from plugins.protocols.train_test import time_line
+
+    m = {"time_startup_s": 3.14, "time_checks_s": 0.04, "time_store_s": 2.06, "time_trials_s": 0.24,
+         "time_fit_s": 0.34, "time_judge_s": 0.04, "time_logging_s": 4.14}
+    m["time_total_s"] = sum(m.values())  # 10.0: each phase rounded alone would list 10.1... or 9.9
+    line = time_line(m)
+    assert line.startswith("startup 3.") and line.endswith("; total 10.0 s"), line
+    shown = [float(x.split()[-2]) for x in line.split(";")[0].split(",")]
+    assert round(sum(shown) * 10) == 100  # rounded alone: 3.1 + 0.0 + 2.1 + 0.2 + 0.3 + 0.0 + 4.1 = 9.8
+    assert all(abs(a - b) < 0.1 for a, b in zip(shown, list(m.values())[:-1])), line
+    assert time_line({"time_trials_s": 1.0, "time_fit_s": 2.0, "time_total_s": 3.0}) == (
+        "trials 1.0 s, features and fit 2.0 s; total 3.0 s")  # no startup outside the command line
+
+
+def test_yaml_comments_follow_their_keys():
+    from framework.annotate import annotate, comments
+
+    text = ("a: 1  # m, first\n"
+            "b:            # a group\n"
+            "  c: '#not a comment'  # s, the c\n"
+            "  d: 2\n"
+            "e: 3          # N, long\n"
+            "              # and continued\n"
+            "defaults:\n  - x: y  # not a key\n")
+    notes = comments(text)
+    assert notes == {("a",): "m, first", ("b",): "a group", ("b", "c"): "s, the c", ("e",): "N, long and continued"}
+    out = annotate("a: 1\nb:\n  c: '#x'\n  d: 2\ne: 'a long string\n  wrapped'\nf: 4\n", {**notes, ("f",): "g"})
+    assert out == ("a: 1  # m, first\nb:  # a group\n  c: '#x'  # s, the c\n  d: 2\n"
+                   "e: 'a long string\n  wrapped'\nf: 4  # g\n")
+    assert yaml.safe_load(out) == {"a": 1, "b": {"c": "#x", "d": 2}, "e": "a long string wrapped", "f": 4}
+
+
+def test_every_parameter_of_the_default_experiment_has_its_doc():
+    """--cfg job shows a comment (units, meaning) for every parameter of the default
+    experiment's task, robot, backend, feature and detector, as their YAML files give."""
+    from framework.annotate import config_notes
+
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
+        cfg = compose("config", return_hydra_config=True)
+    choices = dict(cfg.hydra.runtime.choices)
+    notes = config_notes([CONF_DIR], choices)
+    for group in ("task", "robot", "backend", "feature", "detector"):
+        missing = [k for k in cfg[group] if k != "_target_" and (group, k) not in notes]
+        assert not missing, (group, missing)

@@ -301,3 +301,60 @@ def test_a_sweep_reports_its_bad_job_runs_the_others_and_ends_failed(tmp_path):
     parent = client.get_run(children[0].data.tags["mlflow.parentRunId"])
     assert parent.info.status == "FAILED" and parent.data.tags["failed_jobs"] == "1"
     assert "job 1 (detector.k=-1)" in parent.data.tags["error"] and "k=-1" in parent.data.tags["mlflow.note.content"]
+
+
+# -- a signal while the command starts: one line, exit 128 + signal, at once ------------------
+def _catches_sigterm(pid: int) -> bool:
+    """Whether process ``pid`` has its own SIGTERM handler (framework/__main__ installs one
+    first thing; Python has none of its own)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("SigCgt:"):
+            return bool(int(line.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+    return False
+
+
+@pytest.mark.parametrize("signum, code, delay", [
+    (signal.SIGINT, 130, 0.0),   # during the imports
+    (signal.SIGINT, 130, 1.5),   # later in the start: imports or Hydra's composition (or the run, where fast)
+    (signal.SIGTERM, 143, 0.0),
+])
+def test_a_signal_while_the_command_starts_is_one_line(tmp_path, signum, code, delay):
+    proc = _start(tmp_path, SMALL)
+    end = time.monotonic() + 60
+    while not _catches_sigterm(proc.pid) and time.monotonic() < end:
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.005)
+    time.sleep(delay)
+    os.killpg(proc.pid, signum)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == code, err
+    assert len(err.splitlines()) == 1 and err.startswith(f"interrupted by {signal.Signals(signum).name}"), err
+    assert "Traceback" not in err + out
+
+
+def test_an_error_a_signal_caused_ends_the_run_killed_and_the_command_in_one_line(store, monkeypatch):
+    """numpy turns an interrupt inside its import into an ImportError: the run still ends
+    KILLED, and the command line's task turns it back into the interrupt."""
+    import framework.experiment
+    from framework import tracking
+    from framework.cli import _task
+
+    def interrupted_import():
+        try:
+            tracking.raise_interrupt(signal.SIGINT, None)
+        except KeyboardInterrupt:
+            raise ImportError("PyCapsule_Import could not import module \"datetime\"") from None
+
+    try:
+        with pytest.raises(ImportError):
+            with tracking.tracked_run({}, uri=store, experiment="t") as run:
+                interrupted_import()
+        got = _client(store).get_run(run.run_id)
+        assert got.info.status == "KILLED" and got.data.tags["error"] == "interrupted by SIGINT"
+
+        monkeypatch.setattr(framework.experiment, "run_experiment", lambda cfg, started=None: interrupted_import())
+        with pytest.raises(KeyboardInterrupt) as e:
+            _task(None)
+        assert tracking.signal_of(e.value) == signal.SIGINT
+    finally:
+        tracking.clear_received()
