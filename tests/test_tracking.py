@@ -41,7 +41,7 @@ def test_finished_run_logs_config_and_a_loadable_detector(store):
     import mlflow
 
     run = mlflow.tracking.MlflowClient(tracking_uri=store).get_run(tr.run_id)
-    assert run.data.params["detector.k"] == "3.0" and run.data.metrics["m"] == 1.0
+    assert run.data.params["detector.k"] == "3" and run.data.metrics["m"] == 1.0  # framework.params.show
     back = load_detector(tr.run_id, uri=store)
     s = synthetic_sequences(1, seed=4)[0]
     assert (back.score(s) == det.score(s)).all()
