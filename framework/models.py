@@ -83,17 +83,50 @@ def allowed_types(*extra: type) -> frozenset[str]:
     return frozenset(names)
 
 
+#: scikit-learn's vendored array-API adapters for other array libraries. skops lists the
+#: estimators it trusts on import (``sklearn.utils.all_estimators``), whose package walk
+#: imports every sub-package, ``sklearn.externals`` included, though it lists none of its
+#: classes: ``array_api_compat.torch`` imports torch (2.2 of skops's 3.1 s of CPU on top of
+#: scikit-learn, measured on 2 loaded cores)
+_ADAPTERS = {"torch": "sklearn.externals.array_api_compat.torch", "cupy": "sklearn.externals.array_api_compat.cupy",
+             "dask": "sklearn.externals.array_api_compat.dask"}
+
+
+def skops_io():
+    """``skops.io``, imported without the array libraries that scikit-learn's package walk
+    would import for nothing (``_ADAPTERS``): while it imports, each adapter whose library
+    is not imported yet is an empty placeholder package, removed afterwards, so a later
+    ``import`` of the adapter is the real one. The estimators skops trusts are the same."""
+    if "skops.io" in sys.modules:
+        return sys.modules["skops.io"]
+    import types
+
+    import sklearn.externals.array_api_compat  # noqa: F401 - the adapters' parent, real
+
+    placed = {}
+    for library, name in _ADAPTERS.items():
+        if library not in sys.modules and name not in sys.modules:
+            stub = types.ModuleType(name)
+            stub.__path__ = []  # a package with no sub-packages: the walk stops here
+            placed[name] = sys.modules[name] = stub
+    try:
+        import skops.io as sio
+    finally:
+        for name, stub in placed.items():
+            if sys.modules.get(name) is stub:
+                del sys.modules[name]
+    return sio
+
+
 def dumps(obj) -> bytes:
     """``obj`` as skops bytes."""
-    import skops.io as sio
-
-    return sio.dumps(obj)
+    return skops_io().dumps(obj)
 
 
 def loads(data: bytes, allowed: frozenset[str] | None = None, trust: bool = False, where: str = "model"):
     """The object in skops ``data``; refused (ModelRefused) where it holds a type
     neither skops nor ``allowed`` (default ``allowed_types()``) trusts, unless ``trust``."""
-    import skops.io as sio
+    sio = skops_io()
 
     try:
         untrusted = sio.get_untrusted_types(data=data)

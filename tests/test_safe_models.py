@@ -206,4 +206,23 @@ def test_replay_documents_and_accepts_trust(capsys):
     assert opts["trust"] == "true"
     assert "trust" not in replay.parse_args(["run_id=x", "trial=a.csv"])[0]
     r = subprocess.run([sys.executable, "-m", "framework.replay", "--help"], capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0 and "[--trust]" in r.stdout and "``--trust`` loads" in r.stdout, r.stdout
+    assert r.returncode == 0 and "[--trust]" in r.stdout and "--trust loads" in r.stdout and "``" not in r.stdout, r.stdout
+
+
+def test_skops_imports_without_torch_and_leaves_no_placeholder():
+    """framework.models.skops_io: scikit-learn's package walk (skops lists its estimators
+    on import) would import torch through sklearn's array-API adapter; the placeholder
+    that stops it is gone afterwards, and the estimators skops trusts are the same."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom framework import models\nsio = models.skops_io()\n"
+            "from skops.io._trusted_types import SKLEARN_ESTIMATOR_TYPE_NAMES as names\n"
+            "assert 'torch' not in sys.modules, 'torch imported'\n"
+            "assert 'sklearn.externals.array_api_compat.torch' not in sys.modules\n"
+            "from sklearn.utils import all_estimators\n"
+            "assert len(names) == len([e for e in all_estimators()]) > 100, len(names)\n"
+            "import sklearn.externals.array_api_compat.torch as adapter\n"
+            "assert adapter.__file__ and 'torch' in sys.modules\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
