@@ -428,6 +428,9 @@ def main(argv: list[str] | None = None, started: float | None = None) -> None:
         _main(argv)
     except KeyboardInterrupt as exc:
         _interrupted(exc)
+    except BrokenPipeError:  # the reader of stdout left (| head): no traceback, as the docs of signal advise
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        sys.exit(1)
     finally:
         _IN_MAIN = False
         for signum, handler in previous.items():
