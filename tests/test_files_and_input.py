@@ -186,7 +186,7 @@ def test_any_other_os_error_of_the_run_is_one_line(monkeypatch, capsys):
     import framework.experiment
     from framework.cli import _task
 
-    def full(cfg):
+    def full(cfg, started=None):
         raise _os_error(errno.ENOSPC, "/data/mlruns/1/figures/hose.png")
 
     monkeypatch.setattr(framework.experiment, "run_experiment", full)
