@@ -244,7 +244,7 @@ def print_job_config(argv: list[str]) -> None:
     from framework.annotate import annotate, config_notes
 
     rest, flagged = _without_config_dir(argv)
-    drop, skip = set(), False
+    drop = set()
     for i, a in enumerate(rest):
         if a in ("--cfg", "-c") and i + 1 < len(rest) and rest[i + 1] == "job":
             drop |= {i, i + 1}
