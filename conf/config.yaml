@@ -9,13 +9,14 @@ defaults:
   - detector: tpem
   - protocol: train_test        # what the experiment does with the plugins above
   - tracking: local
+  - executor: local           # where `workers` run: local processes or ray (executor=ray executor.address=auto)
   - optional dataset: null
   - optional experiment: null   # last: an experiment preset overrides everything above
   - override hydra/job_logging: stdout
 
 seed: 0                 # the experiment's one seed: every trial's seed derives from it, its split and
                         # outcome; every plugin parameter named `seed` follows it unless set (${seed})
-workers: 2              # processes that simulate trials (and fit detectors in the paper protocols)
+workers: 2              # processes that simulate trials (and fit detectors in the paper protocols); see executor
 figures: true           # log figures (confusion matrix, hose) to MLflow
 
 cache:
@@ -28,5 +29,8 @@ hydra:
   sweep:
     dir: .framework/multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
   output_subdir: null
+  callbacks:
+    sweep_runs:   # a multirun's parent MLflow run, made before its jobs (any launcher) and settled after
+      _target_: framework.callbacks.SweepRuns
   job:
     chdir: false

@@ -14,7 +14,7 @@ import logging
 import os
 import signal
 import tempfile
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -148,19 +148,23 @@ def generate_trials(
     cache: TrialCache,
     workers: int = 1,
     desc: str = "trials",
+    executor=None,
 ) -> list[Trial]:
     """Trials for ``specs`` in order, from the cache where present, else simulated
-    (in ``workers`` processes) and cached."""
-    return generate_jobs([(task, robot, backend, s, config) for s in specs], cache, workers, desc)
+    (in ``workers`` processes, or on ``executor``) and cached."""
+    return generate_jobs([(task, robot, backend, s, config) for s in specs], cache, workers, desc,
+                         executor=executor)
 
 
 def generate_jobs(jobs: Sequence[tuple], cache: TrialCache, workers: int = 1, desc: str = "trials",
-                  on_done=None) -> list[Trial]:
+                  on_done=None, executor=None) -> list[Trial]:
     """Trials for ``jobs`` — (task, robot, backend, spec, config) each, tasks and robots
-    may differ — in order, from the cache or simulated in one pool of ``workers``.
-    ``on_done(n)`` is told of every n trials in hand (the cached ones at once). Each
-    simulated trial is cached as it completes; on an interrupt (or any error) the queued
-    ones are cancelled, the workers terminated, and every trial finished by then is cached."""
+    may differ — in order, from the cache or simulated on ``executor``
+    (``framework.executors``; default: a local pool of ``workers``). ``on_done(n)`` is
+    told of every n trials in hand (the cached ones at once). Each simulated trial comes
+    back to this process, which alone caches it as it completes; on an interrupt (or any
+    error) the queued ones are cancelled, the workers ended, and every trial finished by
+    then is cached."""
     on_done = on_done or (lambda n: None)
     keys = [cache_key(job[4], job[3]) for job in jobs]
     trials: list[Trial | None] = [cache.get(k) for k in keys]
@@ -170,34 +174,27 @@ def generate_jobs(jobs: Sequence[tuple], cache: TrialCache, workers: int = 1, de
     on_done(len(jobs) - len(todo))
     if todo:
         bar = tqdm(total=len(todo), desc=f"simulating {desc}", unit="trial", leave=False)
-        stored: set[int] = set()
 
-        def keep(i: int, trial: Trial) -> None:
+        def keep(k: int, trial: Trial) -> None:
+            i = todo[k]
             trials[i] = trial
             cache.put(keys[i], trial)
-            stored.add(i)
             bar.update()
             on_done(1)
 
-        futures: dict = {}
         try:
-            if workers > 1 and len(todo) > 1:
-                with worker_pool(min(workers, len(todo)), [(_simulate, *jobs[i][:4]) for i in todo]) as futs:
-                    futures = dict(zip(futs, todo))
-                    for fut in as_completed(futures):
-                        keep(futures[fut], fut.result())
-            else:
-                for i in todo:
-                    keep(i, _simulate(*jobs[i][:4]))
-        except BaseException:
-            # trials a worker finished just before the interrupt (or whose caching it cut short)
-            for fut, i in futures.items():
-                if i not in stored and fut.done() and not fut.cancelled() and fut.exception() is None:
-                    keep(i, fut.result())
-            raise
+            _executor(executor, workers).run([(_simulate, *jobs[i][:4]) for i in todo], keep)
         finally:
             bar.close()
     return trials  # type: ignore[return-value]
+
+
+def _executor(executor, workers: int):
+    if executor is not None:
+        return executor
+    from framework.executors import LocalExecutor
+
+    return LocalExecutor(workers)
 
 
 def _ignore_sigint() -> None:
@@ -259,25 +256,27 @@ def _call_single_threaded(fn, item):
         return fn(item)
 
 
-def parallel_map(fn, items: Sequence, workers: int = 1, desc: str = "work", cost=None) -> list:
-    """``[fn(item) for item in items]``, in order, in ``workers`` processes (spawned: ``fn``
-    must be a module-level function and the items picklable), with a progress bar. Each
-    call stands alone, so the results do not depend on how the items are shared out.
+def parallel_map(fn, items: Sequence, workers: int = 1, desc: str = "work", cost=None, executor=None) -> list:
+    """``[fn(item) for item in items]``, in order, on ``executor`` (``framework.executors``;
+    default: ``workers`` spawned local processes; ``fn`` must be a module-level function and
+    the items picklable), with a progress bar. Each call stands alone (one BLAS thread in
+    a worker), so the results do not depend on how or where the items are shared out.
     ``cost(item)``, an estimate of an item's run time, starts the longest items first, so
-    that no process is left with a long one at the end (a schedule only)."""
+    that no worker is left with a long one at the end (a schedule only)."""
     items = list(items)
     out: list = [None] * len(items)
+    executor = _executor(executor, workers)
     with tqdm(total=len(items), desc=desc, leave=False) as bar:
-        if workers > 1 and len(items) > 1:
-            order = range(len(items)) if cost is None else sorted(range(len(items)), key=lambda i: -cost(items[i]))
-            calls = [(_call_single_threaded, fn, items[i]) for i in order]
-            with worker_pool(min(workers, len(items)), calls) as futs:
-                futures = dict(zip(futs, order))
-                for fut in as_completed(futures):
-                    out[futures[fut]] = fut.result()
-                    bar.update()
-        else:
-            for i, item in enumerate(items):
+        if executor.name == "local" and (executor.workers <= 1 or len(items) <= 1):
+            for i, item in enumerate(items):  # this process: its own BLAS threads
                 out[i] = fn(item)
                 bar.update()
+            return out
+        order = list(range(len(items))) if cost is None else sorted(range(len(items)), key=lambda i: -cost(items[i]))
+
+        def keep(k: int, result) -> None:
+            out[order[k]] = result
+            bar.update()
+
+        executor.run([(_call_single_threaded, fn, items[i]) for i in order], keep)
     return out

@@ -1,5 +1,8 @@
-"""Hydra callbacks. ``SweepSummary`` turns a finished multirun into one table and heatmap
-on the sweep's parent MLflow run (see framework.tracking.Sweep)."""
+"""Hydra callbacks. ``SweepRuns`` (on by default, ``conf/config.yaml``) makes a
+multirun's parent MLflow run before any job starts and settles its status once all are
+done, whatever the launcher (jobs one after another, in joblib processes, on a cluster);
+``SweepSummary`` turns a finished multirun into one table and heatmap on the sweep's
+parent MLflow run (see framework.tracking.Sweep)."""
 from __future__ import annotations
 
 import io
@@ -9,6 +12,59 @@ from pathlib import Path
 from hydra.experimental.callback import Callback
 
 log = logging.getLogger(__name__)
+
+
+class SweepRuns(Callback):
+    """The parent run of a multirun, made by the launching process: jobs that start at
+    once (``hydra/launcher=joblib``) or on other machines find it (``Sweep.parent_run``)
+    rather than each making one. At the end the parent's status is settled from its child
+    runs and the failed jobs (``framework.tracking.settle_parent``), and jobs that failed
+    in other processes count in the command's exit status."""
+
+    def on_multirun_start(self, config, **kwargs) -> None:
+        from framework.tracking import Sweep, open_store
+
+        tracking = config.get("tracking") or {}
+        if not tracking.get("enabled", True):
+            return
+        try:
+            mlflow, exp = open_store(tracking.get("uri"), tracking.get("experiment", "framework"))
+            Sweep(str(config.hydra.sweep.dir), -1).parent_run(mlflow, exp.experiment_id, _run_name(config))
+        except Exception as exc:  # the first job makes it then, as without this callback
+            log.warning("could not make the sweep's parent run before its jobs: %s", exc)
+
+    def on_multirun_end(self, config, **kwargs) -> None:
+        from framework import cli
+        from framework.tracking import PARENT_MARKER, failed_jobs, settle_parent
+
+        seen = {job for job, _ in cli._FAILED_JOBS}
+        for d in failed_jobs(config.hydra.sweep.dir):  # jobs of other processes
+            if d.get("job") not in seen:
+                cli._FAILED_JOBS.append((d.get("job"), bool(d.get("mistake", True))))
+        marker = Path(config.hydra.sweep.dir) / PARENT_MARKER
+        if not marker.exists():
+            return
+        import mlflow
+
+        uri = (config.get("tracking") or {}).get("uri")
+        client = mlflow.tracking.MlflowClient(tracking_uri=uri) if uri else mlflow.tracking.MlflowClient()
+        try:
+            settle_parent(client, marker.read_text().strip(), config.hydra.sweep.dir)
+        except Exception as exc:
+            log.warning("could not settle the sweep's parent run: %s", exc)
+
+
+def _run_name(config) -> str | None:
+    """The run name the sweep's protocol gives (the parent is named after it)."""
+    try:
+        from framework.experiment import Context
+
+        ctx = Context(config)
+        protocol = ctx.build("protocol")
+        protocol.check(ctx)  # run_name may need what check resolved (the plugins' names)
+        return protocol.run_name()
+    except Exception:
+        return None
 
 
 class SweepSummary(Callback):

@@ -16,7 +16,7 @@ from framework.errors import FrameworkError
 
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 #: config groups a user picks an option of; plugin groups plus the framework's own
-GROUPS = (*registry.GROUPS, "experiment", "tracking")
+GROUPS = (*registry.GROUPS, "experiment", "tracking", "executor")
 
 USAGE = """\
 usage: python -m framework [GROUP=OPTION ...] [KEY=VALUE ...] [--cfg job] [--multirun]
@@ -264,10 +264,12 @@ def _job_failed(cfg, sweep, reason: str, mistake: bool) -> None:
     print(f"error: sweep job {sweep.job} ({label}) failed: {reason}", file=sys.stderr)
     _FAILED_JOBS.append((sweep.job, mistake))
     tracking = cfg.get("tracking") or {}
-    if tracking.get("enabled", True):
+    if not tracking.get("enabled", True):
+        sweep.record_failure(reason, label, mistake)  # for the launching process's exit status
+    else:
         try:
             sweep.job_failed(reason, uri=tracking.get("uri"), experiment=tracking.get("experiment", "framework"),
-                             label=label)
+                             label=label, mistake=mistake)
         except Exception as exc:  # the store: the sweep goes on, its exit status says it failed
             warnings.warn(f"could not record the failed job in the sweep's parent run: {exc}", stacklevel=1)
 

@@ -22,6 +22,7 @@ from omegaconf import DictConfig, OmegaConf
 from framework import registry
 from framework.cache import TrialCache, TrialSpec, check_writable, trial_seed
 from framework.errors import ConfigError
+from framework.executors import make_executor
 from framework.fits import FitCache
 from framework.params import integer_at_least
 from framework.trial import UNACHIEVED, is_success
@@ -100,6 +101,10 @@ def trial_specs(task, counts: dict, split: str, seed: int) -> list[TrialSpec]:
             for o, n in outcome_counts(counts, task, split).items() for i in range(n)]
 
 
+def _container(node):
+    return OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node
+
+
 def _integer(name: str, value, low: int):
     """``value``, or a one-line ConfigError naming setting ``name`` unless it is an
     integer >= ``low`` (framework.params.integer_at_least)."""
@@ -122,6 +127,7 @@ class Context:
         self.figures = bool(cfg.get("figures", True))
         self.cache = TrialCache(cfg.cache.dir, enabled=cfg.cache.enabled)
         self.fits = FitCache(cfg.cache.dir, enabled=cfg.cache.enabled)
+        self.executor = make_executor(_container(cfg.get("executor")), self.workers)
         self.tracker = None
         self.used: set[str] = set()
         self.trials_requested = 0  # trials asked of simulate_many so far
@@ -193,7 +199,7 @@ class Context:
         def done(n: int) -> None:
             self.trials_done += n
 
-        return generate_jobs(full, self.cache, self.workers, desc, on_done=done)
+        return generate_jobs(full, self.cache, self.workers, desc, on_done=done, executor=self.executor)
 
     def simulate_achieved(self, jobs, desc: str = "trials", rounds: int = 3):
         """As ``simulate_many``, but a trial labelled ``unachieved`` (its requested outcome
@@ -219,13 +225,14 @@ class Context:
         return trials, replaced
 
     def map(self, fn, items, desc: str = "work", cost=None) -> list:
-        """``[fn(item) for item in items]`` in the run's ``workers`` processes, in order
-        (``fn`` a module-level function, items picklable): for independent pieces of a
-        protocol such as one detector fit per task; ``cost(item)`` estimates run times,
-        so the longest start first (``framework.cache.parallel_map``)."""
+        """``[fn(item) for item in items]`` on the run's executor (``workers`` local processes
+        or Ray, framework.executors), in order (``fn`` a module-level function, items
+        picklable): for independent pieces of a protocol such as one detector fit per task;
+        ``cost(item)`` estimates run times, so the longest start first
+        (``framework.cache.parallel_map``)."""
         from framework.cache import parallel_map
 
-        return parallel_map(fn, items, self.workers, desc, cost)
+        return parallel_map(fn, items, self.workers, desc, cost, executor=self.executor)
 
     def fit_many(self, fits, desc: str = "fits", cost=None) -> list[tuple]:
         """Fit every ``(detector, sequences, labels or None)`` of ``fits``: [(fitted
@@ -343,6 +350,7 @@ def run_experiment(cfg: DictConfig) -> dict[str, Any]:
     ctx = Context(cfg)
     protocol = ctx.build("protocol")
     protocol.check(ctx)  # everything checkable before any simulation
+    ctx.executor.check()
     ctx.cache.check()  # the folders written to: one line now, not a traceback mid-run
     check_store(cfg.tracking)
     _warn_ignored(cfg, ctx.used, protocol.plugin_name)
@@ -360,6 +368,8 @@ def run_experiment(cfg: DictConfig) -> dict[str, Any]:
     except KeyboardInterrupt as exc:
         run = ctx.tracker.run_id if ctx.tracker is not None else None
         raise RunInterrupted(signal_of(exc), run, ctx.trials_done, ctx.trials_requested) from exc
+    finally:
+        ctx.executor.close()  # a Ray instance it started
     print(protocol.summary(metrics))
     if run_id:
         import mlflow

@@ -269,11 +269,39 @@ def tracked_run(config: dict, uri: str | None = None, experiment: str = "framewo
         tracker.run_id = run.info.run_id
 
 
+#: the tag that names a sweep's parent run by the sweep's output folder
+SWEEP_TAG = "framework.sweep_dir"
+#: the file in a sweep's output folder that holds its parent run's id
+PARENT_MARKER = "mlflow_parent_run"
+#: the folder in a sweep's output folder where each failed job leaves a file (``<job>.json``)
+FAILED_DIR = "failed_jobs"
+
+
+@contextlib.contextmanager
+def folder_lock(folder: Path, name: str = ".lock") -> Iterator[None]:
+    """An exclusive lock (``flock``) on ``folder/name``, for the processes of one machine
+    (the jobs of a parallel sweep) that read and write the same sweep state."""
+    import fcntl
+
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / name, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
 class Sweep:
-    """A Hydra multirun: its jobs become child runs of one parent run, whose id is kept in
-    the sweep's output folder so every job (in any process) finds it. The parent is never
+    """A Hydra multirun: its jobs become child runs of one parent run. The parent is made
+    once per sweep — by the launching process before any job starts (the Hydra callback
+    ``framework.callbacks.SweepRuns``), else by the first job, under a lock in the sweep's
+    output folder — and found by every job in any process, with any launcher: through the
+    id kept in the sweep's output folder, else by the tag ``framework.sweep_dir`` in the
+    store (a job on another machine that does not share the folder). The parent is never
     left RUNNING: it is closed after each child, FAILED once any child failed or a job
-    failed before its run (``job_failed``, which names the failed jobs)."""
+    failed before its run (``job_failed``, which names the failed jobs); the launching
+    process settles it once all jobs are done (``settle``)."""
 
     def __init__(self, sweep_dir: str, job: int, overrides: str = ""):
         self.dir = Path(sweep_dir)
@@ -281,43 +309,115 @@ class Sweep:
         self.overrides = overrides
         self.parent_id: str | None = None
 
+    @property
+    def tag(self) -> str:
+        return str(self.dir.resolve())
+
     def parent_run(self, mlflow, experiment_id: str, name: str | None) -> str:
-        marker = self.dir / "mlflow_parent_run"
+        marker = self.dir / PARENT_MARKER
+        if self.parent_id:
+            return self.parent_id
         if marker.exists():
             self.parent_id = marker.read_text().strip()
-        else:
-            client = mlflow.tracking.MlflowClient()
+            return self.parent_id
+        client = mlflow.tracking.MlflowClient()
+        found = client.search_runs([experiment_id], filter_string=f"tags.`{SWEEP_TAG}` = '{self.tag}'",
+                                   max_results=1, order_by=["attributes.start_time ASC"])
+        if found:
+            self.parent_id = found[0].info.run_id
+            return self.parent_id
+        with folder_lock(self.dir, ".parent.lock"):  # jobs of one machine at once: one parent
+            if marker.exists():
+                self.parent_id = marker.read_text().strip()
+                return self.parent_id
             run = client.create_run(experiment_id, run_name=f"sweep {name or ''} {self.dir.name}".strip(),
-                                    tags={"sweep_dir": str(self.dir), **process_tags()})
+                                    tags={"sweep_dir": str(self.dir), SWEEP_TAG: self.tag, **process_tags()})
             self.parent_id = run.info.run_id
-            self.dir.mkdir(parents=True, exist_ok=True)
-            tmp = marker.with_suffix(".tmp")
+            tmp = marker.with_suffix(f".{os.getpid()}.tmp")
             tmp.write_text(self.parent_id)
             os.replace(tmp, marker)
         return self.parent_id
 
     def close_parent(self, mlflow, status: str) -> None:
         client = mlflow.tracking.MlflowClient()
-        current = client.get_run(self.parent_id).info.status
-        if current == "FAILED" and status == "FINISHED":
-            status = "FAILED"
-        client.set_terminated(self.parent_id, status=status)
+        with folder_lock(self.dir, ".parent.lock"):  # another job's FAILED is never overwritten
+            current = client.get_run(self.parent_id).info.status
+            if current == "FAILED" and status == "FINISHED":
+                status = "FAILED"
+            client.set_terminated(self.parent_id, status=status)
 
     def job_failed(self, reason: str, uri: str | None = None, experiment: str = "framework",
-                   name: str | None = None, label: str | None = None) -> None:
+                   name: str | None = None, label: str | None = None, mistake: bool = True) -> None:
         """Name this job, failed for ``reason`` (before or within its child run), in the
         parent run: tags ``failed_jobs`` (job numbers) and ``error`` and the description
         list each failed job with its ``label`` (default: its overrides) and reason; the
-        parent ends FAILED."""
+        parent ends FAILED. The job is also recorded in the sweep's folder
+        (``record_failure``)."""
+        line = self.record_failure(reason, label, mistake)
         mlflow, exp = open_store(uri, experiment)
         parent = self.parent_run(mlflow, exp.experiment_id, name)
         client = mlflow.tracking.MlflowClient()
-        tags = client.get_run(parent).data.tags
-        jobs = [j for j in tags.get("failed_jobs", "").split(",") if j] + [str(self.job)]
+        with folder_lock(self.dir, ".parent.lock"):  # two jobs failing at once: both named
+            tags = client.get_run(parent).data.tags
+            jobs = [j for j in tags.get("failed_jobs", "").split(",") if j] + [str(self.job)]
+            text = "; ".join(x for x in (tags.get("error"), line) if x)[:8000]
+            client.set_tag(parent, "failed_jobs", ",".join(jobs))
+            end_run(client, parent, "FAILED", text)
+
+
+    def record_failure(self, reason: str, label: str | None = None, mistake: bool = True) -> str:
+        """Leave ``failed_jobs/<job>.json`` in the sweep's folder, from which the launching
+        process learns of a job that failed in another process (its exit status); returns
+        the job's one line."""
+        import json
+
         line = f"job {self.job} ({label or self.overrides or 'no overrides'}): {reason}"
-        text = "; ".join(x for x in (tags.get("error"), line) if x)[:8000]
-        client.set_tag(parent, "failed_jobs", ",".join(jobs))
-        end_run(client, parent, "FAILED", text)
+        with contextlib.suppress(OSError):  # a folder this machine cannot write: the store still says it
+            folder = self.dir / FAILED_DIR
+            folder.mkdir(parents=True, exist_ok=True)
+            tmp = folder / f".{self.job}.{os.getpid()}.tmp"
+            tmp.write_text(json.dumps({"job": self.job, "line": line, "mistake": mistake}))
+            os.replace(tmp, folder / f"{self.job}.json")
+        return line
+
+
+def failed_jobs(sweep_dir) -> list[dict]:
+    """The failed jobs a sweep's folder records (``Sweep.job_failed``), by job number."""
+    import json
+
+    out = []
+    for f in sorted(Path(sweep_dir, FAILED_DIR).glob("*.json")):
+        with contextlib.suppress(OSError, ValueError):
+            out.append(json.loads(f.read_text()))
+    return sorted(out, key=lambda d: d.get("job", 0))
+
+
+def settle_parent(client, parent_id: str, sweep_dir) -> str:
+    """The final status of a sweep's parent run once every job is done: FAILED where a
+    child run failed or a job failed before its run (``failed_jobs``), KILLED where one
+    was interrupted, else FINISHED; the failed jobs the sweep's folder records are named in
+    its tags. Returns the status."""
+    parent = client.get_run(parent_id)
+    children = client.search_runs([parent.info.experiment_id],
+                                  filter_string=f"tags.mlflow.parentRunId = '{parent_id}'", max_results=10000)
+    failed = failed_jobs(sweep_dir)
+    statuses = {c.info.status for c in children}
+    named = [j for j in parent.data.tags.get("failed_jobs", "").split(",") if j]
+    if failed or named or "FAILED" in statuses:
+        status = "FAILED"
+    elif "KILLED" in statuses:
+        status = "KILLED"
+    else:
+        status = "FINISHED"
+    jobs = sorted({*named, *(str(d["job"]) for d in failed)}, key=int)
+    if jobs and jobs != named:
+        client.set_tag(parent_id, "failed_jobs", ",".join(jobs))
+        text = "; ".join(d["line"] for d in failed)[:8000]
+        if text:
+            client.set_tag(parent_id, "error", text)
+            client.set_tag(parent_id, "mlflow.note.content", text)
+    client.set_terminated(parent_id, status=status)
+    return status
 
 
 def hydra_sweep() -> Sweep | None:
