@@ -259,3 +259,58 @@ def test_a_joblib_sweep_against_a_tracking_server_records_every_run(tmp_path):
         stored = {p.name for p in (tmp_path / "artifacts").rglob("*") if p.is_file()}
         assert {"config.yaml", "detector.skops", "trials.csv"} <= stored
     assert not (tmp_path / "mlflow.db").exists()  # nothing went to a local store
+
+
+# -- a sweep's parent run, whatever launcher runs its jobs ------------------------------------
+def _parent_of(args):
+    """A sweep job in its own process: the parent run it finds or makes."""
+    uri, folder, job = args
+    from framework.tracking import Sweep, open_store
+
+    mlflow, exp = open_store(uri, "framework")
+    return Sweep(folder, job).parent_run(mlflow, exp.experiment_id, "peg-tpem")
+
+
+def test_jobs_started_at_once_share_one_parent_run_and_a_job_elsewhere_finds_it(tmp_path, monkeypatch):
+    import multiprocessing as mp
+
+    import mlflow
+
+    from framework.tracking import PARENT_MARKER, SWEEP_TAG
+
+    monkeypatch.chdir(tmp_path)
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    folder = str(tmp_path / "sweep")
+    with mp.get_context("spawn").Pool(4) as pool:
+        ids = pool.map(_parent_of, [(uri, folder, j) for j in range(4)])
+    assert len(set(ids)) == 1
+    client = mlflow.tracking.MlflowClient(tracking_uri=uri)
+    runs = client.search_runs([client.get_experiment_by_name("framework").experiment_id])
+    assert len(runs) == 1 and runs[0].data.tags[SWEEP_TAG] == str(Path(folder).resolve())
+    # a job on a machine without the sweep folder (no marker) finds the parent by its tag
+    (Path(folder) / PARENT_MARKER).unlink()
+    assert _parent_of((uri, folder, 4)) == ids[0]
+
+
+def test_the_parent_is_settled_from_its_children_and_the_failed_jobs_of_other_processes(tmp_path, monkeypatch):
+    import mlflow
+
+    from framework.tracking import Sweep, failed_jobs, open_store, settle_parent
+
+    monkeypatch.chdir(tmp_path)
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    mlflow_, exp = open_store(uri, "framework")
+    sweep = Sweep(str(tmp_path / "sweep"), 0)
+    parent = sweep.parent_run(mlflow_, exp.experiment_id, "peg-tpem")
+    client = mlflow.tracking.MlflowClient(tracking_uri=uri)
+    for job in range(2):
+        child = client.create_run(exp.experiment_id, tags={"mlflow.parentRunId": parent})
+        client.set_terminated(child.info.run_id, "FINISHED")
+    client.set_terminated(parent, "FINISHED")  # as the last child to close left it
+    assert settle_parent(client, parent, sweep.dir) == "FINISHED"
+    # job 2 failed in a joblib process before its run, its store update lost: the folder says so
+    Sweep(str(sweep.dir), 2, "detector.k=-1").record_failure("tpem: k=-1 is invalid", mistake=True)
+    assert [d["job"] for d in failed_jobs(sweep.dir)] == [2]
+    assert settle_parent(client, parent, sweep.dir) == "FAILED"
+    tags = client.get_run(parent).data.tags
+    assert tags["failed_jobs"] == "2" and "job 2 (detector.k=-1): tpem: k=-1 is invalid" in tags["error"]

@@ -1,0 +1,152 @@
+"""Beyond one machine: trial generation throughput on each executor, and a sweep's wall
+time with Hydra's basic (sequential) and joblib launchers.
+
+1. Throughput: ``framework.cache.generate_jobs`` (the path every protocol's trials take)
+   simulates ``--trials`` peg trials (shortened phases, no cache) with the local executor
+   with 1 and 2 workers and with Ray on a local instance of 2 CPUs. Each executor runs
+   twice with fresh seeds: the first call includes starting its processes (a local pool
+   spawns new ones per call, Ray keeps its workers), the second is reported as steady.
+   Besides wall time it prints the CPU seconds spent inside the trial calls (measured in
+   whichever process ran them) and in the driver, so a figure taken on a machine shared
+   with other work can be read against the CPU the work actually got.
+2. Sweep: ``python -m framework -m experiment=smoke detector.k=<16 values> workers=1``
+   on trials cached beforehand, with ``hydra/launcher=basic`` and ``hydra/launcher=joblib
+   hydra.launcher.n_jobs=2``: wall and CPU time (children) of the whole command.
+
+Targets (issue 20): 2 workers >= 1.8x one; Ray's overhead <= 15 % against local
+processes. Ray and the joblib launcher come with ``pip install -e ".[cluster]"``; a
+part whose package is missing is skipped with a line saying so.
+
+Run: python benchmarks/bench_scale.py [--trials 8] [--jobs 16] [--skip-sweep] [--skip-throughput]
+"""
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+
+TASK = {"sweep_time": 0.6, "press_time": 0.3}  # s, shortened phases: about 1.3 s of simulated skill
+
+
+def timed_simulate(task, robot, backend, spec):
+    """One trial and the CPU seconds of this call in the process that ran it."""
+    from framework.cache import _simulate
+
+    c0 = time.process_time()
+    trial = _simulate(task, robot, backend, spec)
+    return trial, time.process_time() - c0
+
+
+def _jobs(n: int, base_seed: int):
+    from framework.cache import TrialSpec, trial_seed
+    from framework.experiment import construct, sim_config
+
+    task = construct("task", "peg", TASK)
+    robot = construct("robot", "franka", {})
+    backend = construct("backend", "pybullet", {})
+    config = sim_config(task, robot, backend)
+    outcomes = ["success", "no_peg"]
+    specs = [TrialSpec(outcomes[i % 2], trial_seed(base_seed, "bench", outcomes[i % 2], i), "bench") for i in range(n)]
+    return [(task, robot, backend, s, config) for s in specs]
+
+
+def _throughput(executor, n: int, base_seed: int):
+    """(wall s, CPU s in the trial calls, driver CPU s, trials) of one generate_jobs-like pass:
+    the same call list and executor.run as generate_jobs, with the per-call CPU returned."""
+    jobs = _jobs(n, base_seed)
+    calls = [(timed_simulate, *job[:4]) for job in jobs]
+    cpu = []
+    d0, w0 = time.process_time(), time.perf_counter()
+    executor.run(calls, lambda i, r: cpu.append(r[1]))
+    return time.perf_counter() - w0, sum(cpu), time.process_time() - d0, len(cpu)
+
+
+def throughput(n: int) -> None:
+    from framework.executors import LocalExecutor, RayExecutor
+
+    rows = []
+    for label, make in (("local, 1 worker", lambda: LocalExecutor(1)), ("local, 2 workers", lambda: LocalExecutor(2)),
+                        ("ray, 2 CPUs (local instance)", lambda: RayExecutor(2))):
+        if label.startswith("ray") and importlib.util.find_spec("ray") is None:
+            print(f"{label}: skipped (Ray is not installed: pip install -e '.[cluster]')")
+            continue
+        ex = make()
+        try:
+            t0 = time.perf_counter()
+            if isinstance(ex, RayExecutor):
+                ex._ray()  # the instance's start, reported on its own
+            start = time.perf_counter() - t0
+            first = _throughput(ex, n, 100)
+            steady = _throughput(ex, n, 200)
+        finally:
+            ex.close()
+        rows.append((label, start, first, steady))
+    print(f"\ntrial throughput, {n} peg trials (Franka, pybullet, phases {TASK}), no cache:")
+    print(f"  {'executor':<30} {'start s':>7} {'1st wall s':>10} {'wall s':>7} {'trials/s':>8} "
+          f"{'trial CPU s':>11} {'driver CPU s':>12}")
+    for label, start, first, (wall, cpu, driver, k) in rows:
+        print(f"  {label:<30} {start:7.1f} {first[0]:10.1f} {wall:7.1f} {k / wall:8.2f} {cpu:11.1f} {driver:12.1f}")
+    by = {row[0]: row[3][0] for row in rows}  # steady wall s
+    one, two = by.get("local, 1 worker"), by.get("local, 2 workers")
+    if one and two:
+        print(f"  2 local workers vs 1: {one / two:.2f}x (target >= 1.8x)")
+    ray_wall = by.get("ray, 2 CPUs (local instance)")
+    if two and ray_wall:
+        print(f"  ray vs 2 local workers: {100 * (ray_wall / two - 1):+.0f} % wall (target <= +15 %)")
+
+
+def _cli(args, cwd, env):
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "framework", *args], cwd=cwd, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if r.returncode:
+        sys.exit(f"{' '.join(args)} failed:\n{r.stderr[-3000:]}")
+    return wall, (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+
+
+def sweep(jobs: int) -> None:
+    if importlib.util.find_spec("hydra_plugins.hydra_joblib_launcher") is None:
+        print("sweep: skipped (hydra-joblib-launcher is not installed: pip install -e '.[cluster]')")
+        return
+    base = ["experiment=smoke", "figures=false", "workers=1"]
+    values = ",".join(f"{2 + 0.25 * i:g}" for i in range(jobs))
+    with tempfile.TemporaryDirectory() as cwd:
+        env = dict(os.environ, FRAMEWORK_CACHE=os.path.join(cwd, "cache"))
+        env.pop("MLFLOW_TRACKING_URI", None)
+        warm, _ = _cli(base + ["tracking=none"], cwd, env)  # the trials, cached for every job
+        seq = _cli(["-m", *base, f"detector.k={values}"], cwd, env)
+        par = _cli(["-m", *base, f"detector.k={values}", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2"], cwd, env)
+    print(f"\n{jobs}-job sweep (experiment=smoke, detector.k swept, trials cached beforehand in {warm:.0f} s):")
+    print(f"  {'launcher':<28} {'wall s':>7} {'CPU s':>7}")
+    print(f"  {'basic (sequential)':<28} {seq[0]:7.1f} {seq[1]:7.1f}")
+    print(f"  {'joblib, n_jobs=2':<28} {par[0]:7.1f} {par[1]:7.1f}")
+    print(f"  joblib vs sequential: {seq[0] / par[0]:.2f}x faster")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--trials", type=int, default=8)
+    ap.add_argument("--jobs", type=int, default=16)
+    ap.add_argument("--skip-sweep", action="store_true")
+    ap.add_argument("--skip-throughput", action="store_true")
+    a = ap.parse_args()
+    load = os.getloadavg()
+    print(f"machine: {os.cpu_count()} cores, load average {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} "
+          "(1 / 5 / 15 min) at the start")
+    if not a.skip_throughput:
+        throughput(a.trials)
+    if not a.skip_sweep:
+        sweep(a.jobs)
+    load = os.getloadavg()
+    print(f"load average at the end {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f}")
+
+
+if __name__ == "__main__":
+    main()
