@@ -2,16 +2,18 @@
 time with Hydra's basic (sequential) and joblib launchers.
 
 1. Throughput: ``framework.cache.generate_jobs`` (the path every protocol's trials take)
-   simulates ``--trials`` peg trials (shortened phases, no cache) with the local executor
+   simulates ``--trials`` default peg trials (no cache) with the local executor
    with 1 and 2 workers and with Ray on a local instance of 2 CPUs. Each executor runs
    twice with fresh seeds: the first call includes starting its processes (a local pool
    spawns new ones per call, Ray keeps its workers), the second is reported as steady.
    Besides wall time it prints the CPU seconds spent inside the trial calls (measured in
    whichever process ran them) and in the driver, so a figure taken on a machine shared
    with other work can be read against the CPU the work actually got.
-2. Sweep: ``python -m framework -m experiment=smoke detector.k=<16 values> workers=1``
-   on trials cached beforehand, with ``hydra/launcher=basic`` and ``hydra/launcher=joblib
-   hydra.launcher.n_jobs=2``: wall and CPU time (children) of the whole command.
+2. Sweep: ``python -m framework -m experiment=smoke workers=1`` over 16 values with
+   ``hydra/launcher=basic`` and ``hydra/launcher=joblib hydra.launcher.n_jobs=2``: wall and
+   CPU time (children) of the whole command; once over ``seed`` (every job simulates its
+   9 trials: the launcher's gain) and once over ``detector.k`` on trials cached beforehand
+   (each job is about a second of work: the launcher's overhead).
 
 Targets (issue 20): 2 workers >= 1.8x one; Ray's overhead <= 15 % against local
 processes. Ray and the joblib launcher come with ``pip install -e ".[cluster]"``; a
@@ -30,7 +32,7 @@ import sys
 import tempfile
 import time
 
-TASK = {"sweep_time": 0.6, "press_time": 0.3}  # s, shortened phases: about 1.3 s of simulated skill
+TASK: dict = {}  # the default peg task (4.7 s of skill at 1 kHz)
 
 
 def timed_simulate(task, robot, backend, spec):
@@ -116,23 +118,31 @@ def sweep(jobs: int) -> None:
         print("sweep: skipped (hydra-joblib-launcher is not installed: pip install -e '.[cluster]')")
         return
     base = ["experiment=smoke", "figures=false", "workers=1"]
-    values = ",".join(f"{2 + 0.25 * i:g}" for i in range(jobs))
+    joblib = ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"]
+    seeds = ",".join(str(i) for i in range(jobs))
+    ks = ",".join(f"{2 + 0.25 * i:g}" for i in range(jobs))
+    rows = []
     with tempfile.TemporaryDirectory() as cwd:
-        env = dict(os.environ, FRAMEWORK_CACHE=os.path.join(cwd, "cache"))
+        env = dict(os.environ)
         env.pop("MLFLOW_TRACKING_URI", None)
-        warm, _ = _cli(base + ["tracking=none"], cwd, env)  # the trials, cached for every job
-        seq = _cli(["-m", *base, f"detector.k={values}"], cwd, env)
-        par = _cli(["-m", *base, f"detector.k={values}", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2"], cwd, env)
-    print(f"\n{jobs}-job sweep (experiment=smoke, detector.k swept, trials cached beforehand in {warm:.0f} s):")
-    print(f"  {'launcher':<28} {'wall s':>7} {'CPU s':>7}")
-    print(f"  {'basic (sequential)':<28} {seq[0]:7.1f} {seq[1]:7.1f}")
-    print(f"  {'joblib, n_jobs=2':<28} {par[0]:7.1f} {par[1]:7.1f}")
-    print(f"  joblib vs sequential: {seq[0] / par[0]:.2f}x faster")
+        for label, extra in (("basic (sequential)", []), ("joblib, n_jobs=2", joblib)):
+            env["FRAMEWORK_CACHE"] = os.path.join(cwd, f"cache-{len(rows)}")  # every job simulates
+            rows.append((f"seed swept, {label}", *_cli(["-m", *base, f"seed={seeds}", *extra], cwd, env)))
+        # detector.k swept on the trials the seed=0 job cached
+        env["FRAMEWORK_CACHE"] = os.path.join(cwd, "cache-0")
+        for label, extra in (("basic (sequential)", []), ("joblib, n_jobs=2", joblib)):
+            rows.append((f"k swept, cached, {label}", *_cli(["-m", *base, f"detector.k={ks}", *extra], cwd, env)))
+    print(f"\n{jobs}-job sweeps (experiment=smoke, workers=1 per job):")
+    print(f"  {'sweep, launcher':<44} {'wall s':>7} {'CPU s':>7}")
+    for label, wall, cpu in rows:
+        print(f"  {label:<44} {wall:7.1f} {cpu:7.1f}")
+    print(f"  joblib vs sequential: {rows[0][1] / rows[1][1]:.2f}x (seed swept), "
+          f"{rows[2][1] / rows[3][1]:.2f}x (k swept, cached)")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--trials", type=int, default=8)
+    ap.add_argument("--trials", type=int, default=16)
     ap.add_argument("--jobs", type=int, default=16)
     ap.add_argument("--skip-sweep", action="store_true")
     ap.add_argument("--skip-throughput", action="store_true")
