@@ -145,8 +145,9 @@ class RayExecutor(Executor):
             except Exception as exc:  # no cluster at that address, a version mismatch
                 where = self.address or "a new local instance"
                 raise ConfigError(f"executor=ray cannot start or reach Ray at {where}: "
-                                  f"{' '.join(str(exc).split())[:400]} (set executor.address=auto, "
-                                  "ray://<head>:10001, or use executor=local)") from exc
+                                  f"{' '.join(str(exc).split())[:400]} (start one with `ray start --head`, set "
+                                  "executor.address to a running cluster, auto or ray://<head>:10001, "
+                                  "or use executor=local)") from exc
             self._started = True
         if self._remote is None:
             self._remote = ray.remote(num_cpus=self.num_cpus, max_retries=0)(_remote_call)
