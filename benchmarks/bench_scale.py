@@ -35,6 +35,15 @@ import time
 TASK: dict = {}  # the default peg task (4.7 s of skill at 1 kHz)
 
 
+
+def _installed(module: str) -> bool:
+    """Whether ``module`` can be imported (False where its parent package is missing too)."""
+    try:
+        return importlib.util.find_spec(module) is not None
+    except ModuleNotFoundError:
+        return False
+
+
 def timed_simulate(task, robot, backend, spec):
     """One trial and the CPU seconds of this call in the process that ran it."""
     from framework.cache import _simulate
@@ -114,7 +123,7 @@ def _cli(args, cwd, env):
 
 
 def sweep(jobs: int) -> None:
-    if importlib.util.find_spec("hydra_plugins.hydra_joblib_launcher") is None:
+    if not _installed("hydra_plugins.hydra_joblib_launcher"):
         print("sweep: skipped (hydra-joblib-launcher is not installed: pip install -e '.[cluster]')")
         return
     base = ["experiment=smoke", "figures=false", "workers=1"]

@@ -27,6 +27,15 @@ from framework.errors import ConfigError
 from framework.executors import LocalExecutor, RayExecutor, make_executor
 from framework.trial import Trial
 
+
+def _installed(module: str) -> bool:
+    """Whether ``module`` can be imported (False where its parent package is missing too)."""
+    try:
+        return importlib.util.find_spec(module) is not None
+    except ModuleNotFoundError:
+        return False
+
+
 registry.register_configs(CONF_DIR)
 
 #: a protocol smaller than experiment=smoke: 2 training trials, 1 successful and 1 failed test trial
@@ -36,7 +45,7 @@ TINY = ["experiment=smoke", "protocol.train.success=2", "protocol.test.success=1
 needs_ray = pytest.mark.skipif(importlib.util.find_spec("ray") is None,
                                reason="Ray is not installed (pip install -e '.[test,cluster]')")
 needs_joblib_launcher = pytest.mark.skipif(
-    importlib.util.find_spec("hydra_plugins.hydra_joblib_launcher") is None,
+    not _installed("hydra_plugins.hydra_joblib_launcher"),
     reason="hydra-joblib-launcher is not installed (pip install -e '.[test,cluster]')")
 
 
