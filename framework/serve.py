@@ -709,17 +709,13 @@ def _csv_row(*cells) -> str:
 # command line
 # ---------------------------------------------------------------------------------------
 def parse_args(argv: list[str]) -> dict[str, str]:
-    opts: dict[str, str] = {}
-    for arg in argv:
-        if arg == "--trust":
-            opts["trust"] = "true"
-            continue
-        key, eq, value = arg.partition("=")
-        if not eq or not key:
-            raise ConfigError(f"argument {arg!r} is not key=value; usage: {USAGE}")
-        if key not in KEYS:
-            raise ConfigError(f"unknown argument {key!r}; allowed: {', '.join(KEYS)}, --trust")
-        opts[key] = value
+    """``key=value`` arguments and ``--trust`` (framework.replay's parser: one for the
+    command-line tools); the service takes no ``dataset.<key>``."""
+    from framework.replay import parse_args as parse_key_values
+
+    opts, dataset = parse_key_values(argv, KEYS, USAGE, required=())
+    if dataset:
+        raise ConfigError(f"unknown argument 'dataset.{next(iter(dataset))}'; allowed: {', '.join(KEYS)}, --trust")
     if not opts.get("run_id") and not opts.get("model"):
         raise ConfigError(f"run_id=<id> (or model=<folder>) is required; usage: {USAGE}")
     return opts
