@@ -138,6 +138,7 @@ class MonitorClient:
         (their replies come through ``receive``). Returns the next sequence number."""
         if self.stream is None:
             raise FrameworkError("no stream to resume: open one first")
+        sent = self.seq  # the next number this client would send: the resent samples keep theirs
         self.disconnect()
         self._connect()
         nxt = self._resume(self.stream)
@@ -146,6 +147,7 @@ class MonitorClient:
                 del self._pending[seq]
             else:
                 self.sock.send(self._pending[seq])
+        self.seq = max(sent, nxt)
         return nxt
 
     def _resume(self, stream: int) -> int:

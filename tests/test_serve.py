@@ -226,6 +226,22 @@ def test_a_vanished_client_times_out_and_its_results_are_written(simulated, tmp_
         late.disconnect()
 
 
+class _Losing:
+    """A socket whose sends after the first ``keep`` are lost (a connection breaking)."""
+
+    def __init__(self, sock, keep: int):
+        self._sock, self._keep = sock, keep
+
+    def send(self, msg, *args):
+        if self._keep > 0:
+            self._keep -= 1
+            return self._sock.send(msg, *args)
+        return None
+
+    def __getattr__(self, name):
+        return getattr(self._sock, name)
+
+
 def test_a_client_reconnects_and_resumes_by_sequence_number(simulated, tmp_path):
     _, dets, test = simulated
     det, x = dets["tpem"], test[3]
@@ -246,11 +262,13 @@ def test_a_client_reconnects_and_resumes_by_sequence_number(simulated, tmp_path)
         assert 60 <= nxt <= 70 and info["stream"] == sid
         for i in range(nxt, 110):
             got[i] = b.update(float(x.t[i]), x.values[i])
-        # the same client reconnects after its socket broke: its unanswered samples go again
+        # the same client reconnects after its socket broke: its unanswered samples go again.
+        # The last seven never leave the broken socket, so the service stands before them.
+        b.sock = _Losing(b.sock, keep=3)
         for i in range(110, 120):
             b.send(float(x.t[i]), x.values[i])
         nxt = b.reconnect()
-        assert 110 <= nxt <= 120
+        assert 110 <= nxt <= 113 and b.seq == 120
         while b._pending:
             kind, flags, seq, t, _ = b.receive()
             assert kind == wire.OK
@@ -570,7 +588,7 @@ def test_curve_lets_in_only_clients_with_an_authorised_key(simulated, tmp_path, 
             assert np.array_equal(stream(ok, x)[0], dets["tpem"].alarm(x))
         for kw in ({}, {"server_key": keys / "server.key", "client_key": other / "intruder.key_secret"}):
             bad = MonitorClient(svc.address, timeout=3, **kw)
-            with pytest.raises(Refused, match="refused the connection: (the handshake failed|authentication failed)"):
+            with pytest.raises(Refused, match="refused the connection: (the handshake failed|handshake protocol error|authentication failed)"):
                 bad.open()  # libzmq reports the failed handshake: at once, not a timeout
             bad.disconnect()
         before = svc.counts["messages"]
