@@ -5,7 +5,8 @@ time with Hydra's basic (sequential) and joblib launchers.
    simulates ``--trials`` default peg trials (no cache) with the local executor
    with 1 and 2 workers and with Ray on a local instance of 2 CPUs. Each executor runs
    twice with fresh seeds: the first call includes starting its processes (a local pool
-   spawns new ones per call, Ray keeps its workers), the second is reported as steady.
+   starts its processes at its first call and keeps them, as Ray keeps its workers), the
+   second is reported as steady.
    Besides wall time it prints the CPU seconds spent inside the trial calls (measured in
    whichever process ran them) and in the driver, so a figure taken on a machine shared
    with other work can be read against the CPU the work actually got.
@@ -106,6 +107,11 @@ def throughput(n: int) -> None:
     one, two = by.get("local, 1 worker"), by.get("local, 2 workers")
     if one and two:
         print(f"  2 local workers vs 1: {one / two:.2f}x (target >= 1.8x)")
+        cpu = {row[0]: row[3][1] for row in rows}  # trial CPU s, steady
+        c1, c2 = cpu["local, 1 worker"], cpu["local, 2 workers"]
+        print(f"  the same trials took {c1:.1f} CPU s one at a time and {c2:.1f} CPU s two at once "
+              f"({100 * (c2 / c1 - 1):+.0f} %): with the cores slowing each other so, 2 workers give at most "
+              f"{2 * c1 / c2:.2f}x")
     ray_wall = by.get("ray, 2 CPUs (local instance)")
     if two and ray_wall:
         print(f"  ray vs 2 local workers: {100 * (ray_wall / two - 1):+.0f} % wall (target <= +15 %)")

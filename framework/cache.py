@@ -182,10 +182,14 @@ def generate_jobs(jobs: Sequence[tuple], cache: TrialCache, workers: int = 1, de
             bar.update()
             on_done(1)
 
+        own = executor is None
+        ex = _executor(executor, workers)
         try:
-            _executor(executor, workers).run([(_simulate, *jobs[i][:4]) for i in todo], keep)
+            ex.run([(_simulate, *jobs[i][:4]) for i in todo], keep)
         finally:
             bar.close()
+            if own:
+                ex.close()
     return trials  # type: ignore[return-value]
 
 
@@ -197,38 +201,39 @@ def _executor(executor, workers: int):
     return LocalExecutor(workers)
 
 
-def _ignore_sigint() -> None:
+def _init_worker() -> None:
     """Pool worker initializer. A terminal's Ctrl-C goes to its whole foreground process
-    group, the workers included: they ignore it and the parent decides (it terminates them)."""
+    group, the workers included: they ignore it and the parent decides (it terminates them).
+    One BLAS/OpenMP thread a worker: the workers are one process a core already, and a
+    trial's small matrices gain nothing from threads that would oversubscribe the cores."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)  # applies for the process's life (the libraries loaded so far: numpy's BLAS)
 
 
-@contextlib.contextmanager
-def worker_pool(workers: int, calls: Sequence[tuple]):
-    """The futures of ``calls`` — (fn, *args) each — in a pool of ``workers`` spawned
-    processes that ignore SIGINT. Leaving it normally waits for the workers; leaving it by
-    an exception (an interrupt, a failed call) cancels the queued calls and terminates the
-    workers at once, so the caller's handler runs without waiting for running calls."""
+def start_pool(workers: int) -> ProcessPoolExecutor:
+    """A pool of ``workers`` spawned processes that ignore SIGINT (``submit_calls`` starts
+    them). An executor keeps its pool for its life, so the processes start (and import the
+    framework, the engine and the plugins) once, not once per batch of calls."""
     import multiprocessing as mp
 
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_ignore_sigint)
+    return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_init_worker)
+
+
+def submit_calls(pool: ProcessPoolExecutor, calls: Sequence[tuple]) -> list:
+    """The futures of ``calls`` — (fn, *args) each — on ``pool``. Workers start on submit:
+    with SIGINT ignored here meanwhile they inherit it ignored, so a Ctrl-C while one still
+    starts up (before its initializer) does not reach it; one in these few milliseconds of
+    submitting is lost to the parent too."""
+    previous = signal.getsignal(signal.SIGINT)
     try:
-        # the workers start on submit: with SIGINT ignored here they inherit it ignored, so
-        # a Ctrl-C while one still starts up (before its initializer) does not reach it;
-        # one in these few milliseconds of submitting is lost to the parent too
-        previous = signal.getsignal(signal.SIGINT)
-        try:
-            with contextlib.suppress(ValueError):  # not the main thread: nothing to do
-                signal.signal(signal.SIGINT, signal.SIG_IGN)
-            futures = [pool.submit(*call) for call in calls]
-        finally:
-            with contextlib.suppress(ValueError, TypeError):
-                signal.signal(signal.SIGINT, previous)
-        yield futures
-    except BaseException:
-        terminate_pool(pool)
-        raise
-    pool.shutdown(wait=True)
+        with contextlib.suppress(ValueError):  # not the main thread: nothing to do
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+        return [pool.submit(*call) for call in calls]
+    finally:
+        with contextlib.suppress(ValueError, TypeError):
+            signal.signal(signal.SIGINT, previous)
 
 
 def terminate_pool(pool: ProcessPoolExecutor, grace: float = 2.0) -> None:
@@ -265,8 +270,11 @@ def parallel_map(fn, items: Sequence, workers: int = 1, desc: str = "work", cost
     that no worker is left with a long one at the end (a schedule only)."""
     items = list(items)
     out: list = [None] * len(items)
+    own = executor is None
     executor = _executor(executor, workers)
-    with tqdm(total=len(items), desc=desc, leave=False) as bar:
+    with tqdm(total=len(items), desc=desc, leave=False) as bar, contextlib.ExitStack() as stack:
+        if own:
+            stack.callback(executor.close)
         if executor.name == "local" and (executor.workers <= 1 or len(items) <= 1):
             for i, item in enumerate(items):  # this process: its own BLAS threads
                 out[i] = fn(item)

@@ -3,8 +3,9 @@ simulation (``framework.cache.generate_jobs``) and a protocol's independent piec
 detector fits (``Context.map``, ``Context.fit_many``) all go through ``Executor.run``, the
 one place where work is spread.
 
-- ``local`` (the default): ``workers`` spawned processes on this machine
-  (``framework.cache.worker_pool``), or this process alone with ``workers=1``.
+- ``local`` (the default): ``workers`` spawned processes on this machine, started once
+  for the executor's life (``framework.cache.start_pool``), or this process alone with
+  ``workers=1``.
 - ``ray``: Ray tasks (``executor.address``: unset starts a Ray instance on this machine
   with ``workers`` CPUs; ``auto`` joins the cluster this machine belongs to, started by
   ``ray start``; ``ray://<head>:10001`` reaches a remote cluster through Ray Client).
@@ -48,43 +49,58 @@ class Executor:
         """Before anything is simulated: one ConfigError where the executor cannot work."""
 
     def close(self) -> None:
-        """Release what the executor started (a local Ray instance)."""
+        """Release what the executor started (its worker processes, a local Ray instance)."""
 
     def describe(self) -> str:
         return self.name
 
 
 class LocalExecutor(Executor):
-    """``workers`` spawned processes that ignore SIGINT (``framework.cache.worker_pool``);
-    with one worker, or one call, this process runs the calls itself."""
+    """``workers`` spawned processes that ignore SIGINT (``framework.cache.start_pool``),
+    started at the first ``run`` that needs them and kept until ``close``, so later calls
+    (the test trials after the training trials, the fits) find them started; with one
+    worker, or one call, this process runs the calls itself. A call that raises, or an
+    interrupt, terminates the processes (the next ``run`` starts new ones)."""
 
     name = "local"
+
+    def __init__(self, workers: int = 1):
+        super().__init__(workers)
+        self._pool = None
 
     def run(self, calls, on_result) -> None:
         from concurrent.futures import as_completed
 
-        from framework.cache import worker_pool
+        from framework.cache import start_pool, submit_calls, terminate_pool
 
         calls = list(calls)
         if self.workers <= 1 or len(calls) <= 1:
             for i, (fn, *args) in enumerate(calls):
                 on_result(i, fn(*args))
             return
+        if self._pool is None:
+            self._pool = start_pool(self.workers)
         futures: dict = {}
         handed: set[int] = set()
         try:
-            with worker_pool(min(self.workers, len(calls)), calls) as futs:
-                futures = dict(zip(futs, range(len(calls))))
-                for fut in as_completed(futures):
-                    on_result(futures[fut], fut.result())
-                    handed.add(futures[fut])
+            futures = dict(zip(submit_calls(self._pool, calls), range(len(calls))))
+            for fut in as_completed(futures):
+                on_result(futures[fut], fut.result())
+                handed.add(futures[fut])
         except BaseException:
+            pool, self._pool = self._pool, None
+            terminate_pool(pool)  # the queue cancelled, the running calls ended now
             # calls a worker finished just before the interrupt (or whose handling was cut short)
             for fut, i in futures.items():
                 if i not in handed and fut.done() and not fut.cancelled() and fut.exception() is None:
                     on_result(i, fut.result())
                     handed.add(i)
             raise
+
+    def close(self) -> None:
+        if self._pool is not None:
+            pool, self._pool = self._pool, None
+            pool.shutdown(wait=True)
 
     def describe(self) -> str:
         return f"local, {self.workers} worker{'s' if self.workers != 1 else ''}"
