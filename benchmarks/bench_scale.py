@@ -20,7 +20,7 @@ Targets (issue 20): 2 workers >= 1.8x one; Ray's overhead <= 15 % against local
 processes. Ray and the joblib launcher come with ``pip install -e ".[cluster]"``; a
 part whose package is missing is skipped with a line saying so.
 
-Run: python benchmarks/bench_scale.py [--trials 8] [--jobs 16] [--skip-sweep] [--skip-throughput]
+Run: python benchmarks/bench_scale.py [--trials 16] [--jobs 16] [--skip-sweep] [--skip-throughput]
 """
 from __future__ import annotations
 

@@ -18,7 +18,9 @@ What it does:
    LSTMs train ``lstm_epochs`` per learning rate (default 2): the paper's 40 would take
    about 4 h per LSTM on 48,000 rows on a 2-core CPU (measured: LSTM1L400 about 60 s an
    epoch per 20,000 rows, both networks), against 2-3 min for an MLP.
-   ``MLP5L_ND`` is MLP5L on the feature without differences (220 inputs).
+   ``MLP5L_ND`` is MLP5L on the feature without differences (220 inputs). A fit made
+   before on the same trials with the same code and parameters comes from the fit cache
+   (``framework.fits``) with the CPU time it took then; ``data/fits_cached`` counts them.
 3. Table II: the row-normalised 11 x 11 confusion matrix of the combined output of
    ``reference`` (MLP5L) on the held-out trials.
 4. Fig. 6: the reference's train and validation accuracy per epoch for both networks;
@@ -147,14 +149,6 @@ def _errors(det, seqs, rows=None) -> dict:
     d = 1 + np.argmax(p_dir, axis=1)
     p = np.where(p_force > det.force_threshold, d, 0)
     return softbot_mod.table_errors(y, p, d)
-
-
-def _fit(job):
-    """One architecture's fit (a worker process): (name, fitted detector, fit CPU s)."""
-    name, detector, seqs = job
-    c0 = time.process_time()
-    detector.fit(seqs)
-    return name, detector, time.process_time() - c0
 
 
 def push_episodes(labels: np.ndarray) -> list[tuple[int, int, int]]:
@@ -297,9 +291,11 @@ class SoftbotPaper(Protocol):
             key = "nd" if a.endswith("_ND") else "d"
             if key not in feats:
                 feats[key] = (f, [f.transform(t) for t in train], [f.transform(t) for t in test])
-            jobs.append((a, self._detector(ctx, a), feats[key][1]))
-        fitted = {name: (det, cpu) for name, det, cpu in
-                  ctx.map(_fit, jobs, desc="networks", cost=lambda j: 10.0 if j[0].startswith("LSTM") else 1.0)}
+            jobs.append((self._detector(ctx, a), feats[key][1], None))
+        results = ctx.fit_many(jobs, desc="networks",
+                               cost=lambda j: 10.0 if str(j[0].get_params()["arch"]).startswith("LSTM") else 1.0)
+        fitted = {a: (det, cpu) for a, (det, cpu, _) in zip(self.architectures, results)}
+        metrics["data/fits_cached"] = float(sum(hit for _, _, hit in results))
         rows = []
         for a in self.architectures:
             det, cpu = fitted[a]
