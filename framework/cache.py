@@ -130,9 +130,14 @@ class TrialCache:
 
 def _simulate(task, robot, backend, spec: TrialSpec) -> Trial:
     """One trial; a run that diverged numerically is an unachieved trial naming why (it
-    is left out and reported like any trial whose requested outcome did not happen)."""
+    is left out and reported like any trial whose requested outcome did not happen).
+    One BLAS thread wherever it runs (this process, a local worker, a Ray task), so the
+    same arithmetic runs everywhere; a trial's small matrices gain nothing from more."""
+    from threadpoolctl import threadpool_limits
+
     try:
-        return task.run(robot, backend, spec.outcome, spec.seed)
+        with threadpool_limits(1):
+            return task.run(robot, backend, spec.outcome, spec.seed)
     except SimulationDiverged as exc:
         return Trial(t=np.zeros(1), signals={}, label=UNACHIEVED,
                      meta={"requested": spec.outcome, "unachieved": str(exc), "seed": int(spec.seed),
