@@ -47,6 +47,9 @@ needs_ray = pytest.mark.skipif(importlib.util.find_spec("ray") is None,
 needs_joblib_launcher = pytest.mark.skipif(
     not _installed("hydra_plugins.hydra_joblib_launcher"),
     reason="hydra-joblib-launcher is not installed (pip install -e '.[test,cluster]')")
+needs_submitit_launcher = pytest.mark.skipif(
+    not _installed("hydra_plugins.hydra_submitit_launcher"),
+    reason="hydra-submitit-launcher is not installed (pip install -e '.[test,cluster]')")
 
 
 def _compose(overrides):
@@ -251,7 +254,7 @@ def test_a_joblib_sweep_against_a_tracking_server_records_every_run(tmp_path):
         parents = [x for x in runs if "mlflow.parentRunId" not in x.data.tags]
         assert len(children) == 4 and len(parents) == 1, [x.info.run_name for x in runs]
         assert {c.data.tags["mlflow.parentRunId"] for c in children} == {parents[0].info.run_id}
-        assert parents[0].info.status == "FINISHED" and parents[0].info.run_name.startswith("sweep peg-tpem")
+        assert parents[0].info.status == "FINISHED" and parents[0].info.run_name.startswith("sweep peg-franka-pybullet-tpem")
         assert sorted(c.data.params["detector.k"] for c in children) == ["2", "3", "4", "5"]
         for c in children:
             assert c.info.status == "FINISHED"
@@ -268,6 +271,27 @@ def test_a_joblib_sweep_against_a_tracking_server_records_every_run(tmp_path):
         stored = {p.name for p in (tmp_path / "artifacts").rglob("*") if p.is_file()}
         assert {"config.yaml", "detector.skops", "trials.csv"} <= stored
     assert not (tmp_path / "mlflow.db").exists()  # nothing went to a local store
+
+
+@needs_submitit_launcher
+def test_a_submitit_sweep_makes_child_runs_of_one_parent(tmp_path):
+    """hydra/launcher=submitit_local: the SLURM launcher's code with local processes in
+    place of cluster jobs. Each job becomes a FINISHED child of the sweep's parent run."""
+    from conftest import mlflow_runs
+
+    env = dict(os.environ, FRAMEWORK_CACHE=str(tmp_path / "cache"))
+    r = subprocess.run([sys.executable, "-m", "framework", "-m", *TINY, "workers=1", "detector.k=3,4",
+                        "hydra/launcher=submitit_local", "hydra.launcher.timeout_min=10"],
+                       cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    _, runs = mlflow_runs(tmp_path)
+    parents = [x for x in runs if "mlflow.parentRunId" not in x.data.tags]
+    children = [x for x in runs if "mlflow.parentRunId" in x.data.tags]
+    assert len(parents) == 1 and parents[0].info.run_name.startswith("sweep ")
+    assert parents[0].info.status == "FINISHED"
+    assert {c.data.tags["mlflow.parentRunId"] for c in children} == {parents[0].info.run_id}
+    assert sorted(c.data.params["detector.k"] for c in children) == ["3", "4"]
+    assert all(c.info.status == "FINISHED" and "missed_failures" in c.data.metrics for c in children)
 
 
 # -- a sweep's parent run, whatever launcher runs its jobs ------------------------------------
