@@ -273,6 +273,38 @@ def test_a_joblib_sweep_against_a_tracking_server_records_every_run(tmp_path):
     assert not (tmp_path / "mlflow.db").exists()  # nothing went to a local store
 
 
+@needs_ray
+def test_ctrl_c_under_ray_ends_the_run_killed_in_one_line_and_stops_ray(tmp_path):
+    """SIGINT to the command's process group (a terminal's Ctrl-C) once Ray's first trial
+    is cached: exit 130, one line naming the KILLED run, the finished trials cached, and
+    the Ray instance the run started shut down (no raylet left)."""
+    from conftest import mlflow_runs
+
+    cache = tmp_path / "cache"
+    env = dict(os.environ, FRAMEWORK_CACHE=str(cache))
+    proc = subprocess.Popen([sys.executable, "-m", "framework", "experiment=quick", "executor=ray", "workers=2",
+                             "figures=false"], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        end = time.monotonic() + 300
+        while not list(cache.rglob("*.npz")):
+            assert proc.poll() is None and time.monotonic() < end, "no trial was cached in time"
+            time.sleep(0.2)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err[-2000:]
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("interrupted by SIGINT: run ") and "ended KILLED" in last, err[-2000:]
+    assert "Traceback" not in err
+    _, runs = mlflow_runs(tmp_path)
+    assert [r.info.status for r in runs] == ["KILLED"]
+    alive = subprocess.run(["pgrep", "-s", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    assert alive == [], f"processes of the run's session still alive: {alive}"
+
+
 @needs_submitit_launcher
 def test_a_submitit_sweep_makes_child_runs_of_one_parent(tmp_path):
     """hydra/launcher=submitit_local: the SLURM launcher's code with local processes in
