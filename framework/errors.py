@@ -1,4 +1,9 @@
 """Errors the user can cause. The CLI prints them as one line, without a traceback."""
+from __future__ import annotations
+
+import contextlib
+import re
+import sys
 
 
 class FrameworkError(Exception):
@@ -37,3 +42,30 @@ class SimulationDiverged(RuntimeError):
     Jacobian (the controller cannot go on): the trial generator turns it into an
     unachieved trial that names the cause, so one diverging trial does not end an
     experiment (framework.cache)."""
+
+
+def plain_text(doc: str) -> str:
+    """A docstring as a terminal shows it: reST's inline literals (````x````) as plain x."""
+    return re.sub(r"``([^`]+)``", r"\1", doc)
+
+
+def help_requested(argv: list[str], doc: str | None) -> bool:
+    """Whether a command-line tool's ``argv`` asks for ``-h``/``--help``; prints ``doc`` if so."""
+    if any(a in ("-h", "--help") for a in argv):
+        print(plain_text(doc or ""))
+        return True
+    return False
+
+
+@contextlib.contextmanager
+def one_line_errors():
+    """The command-line tools' (replay, view, serve) exits: a FrameworkError as one
+    ``error:`` line and status 2, an interrupt as ``interrupted`` and 130."""
+    try:
+        yield
+    except FrameworkError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        sys.exit(130)

@@ -36,7 +36,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from framework.errors import ConfigError, FrameworkError
+from framework.errors import ConfigError, FrameworkError, help_requested, one_line_errors
 from framework.trial import Trial
 
 USAGE = ("python -m framework.replay run_id=<id> trial=<path> [speed=realtime|max|<factor>] "
@@ -250,19 +250,11 @@ def replay(feature, detector, trial: Trial, speed: float = math.inf,
     return ReplayResult(np.asarray(x.t, float), alarms, onsets, update_s)
 
 
-def plain_text(doc: str) -> str:
-    """A docstring as a terminal shows it: reST's inline literals (````x````) as plain x."""
-    import re
-
-    return re.sub(r"``([^`]+)``", r"\1", doc)
-
-
 def main(argv: list[str] | None = None) -> None:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if any(a in ("-h", "--help") for a in argv):
-        print(plain_text(__doc__))
+    if help_requested(argv, __doc__):
         return
-    try:
+    with one_line_errors():
         opts, overrides = parse_args(argv)
         speed = parse_speed(opts.get("speed"))
         start = _seconds(opts.get("start"), "start")
@@ -290,15 +282,9 @@ def main(argv: list[str] | None = None) -> None:
                 summary = client.close()
                 print(f"service  stream {summary['stream']}: {summary['samples']} samples, "
                       f"{summary['alarm_samples']} in alarm, results written by the service")
-        except KeyboardInterrupt:
-            print("interrupted", file=sys.stderr)
-            sys.exit(130)
         finally:
             if client is not None:
                 client.disconnect()
-    except FrameworkError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        sys.exit(2)
     n = len(result.t)
     first = f" (first at t={result.onsets[0]:.6f} s)" if result.onsets else ""
     print(f"alarms   {len(result.onsets)}{first}; samples in alarm {int(result.alarms.sum())} of {n}")

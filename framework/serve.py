@@ -53,7 +53,7 @@ from typing import Any, Callable
 import numpy as np
 
 from framework import wire
-from framework.errors import ConfigError, FrameworkError, InvalidInput
+from framework.errors import ConfigError, FrameworkError, InvalidInput, help_requested, one_line_errors
 from framework.replay import watch_scores
 
 USAGE = ("python -m framework.serve run_id=<id>[,<id>...] [bind=tcp://127.0.0.1:5560] [pub=<address>] "
@@ -802,10 +802,9 @@ def keygen(argv: list[str]) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if any(a in ("-h", "--help") for a in argv):
-        print(__doc__)
+    if help_requested(argv, __doc__):
         return
-    try:
+    with one_line_errors():
         if argv and argv[0] == "keygen":
             keygen(argv[1:])
             return
@@ -820,9 +819,6 @@ def main(argv: list[str] | None = None) -> None:
                           max_message=int(_number(opts, "max_message", 65536, integer=True)),
                           curve=opts.get("curve") or None)
         service.start()
-    except FrameworkError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        sys.exit(2)
     runs = ", ".join(f"{m.run_id} ({m.describe()['detector']})" for m in models.values())
     print(f"serving  {runs} on {service.address}" + (f", alarms on {service.pub_bound}" if service.pub_bound else "")
           + (" (CURVE)" if service.curve else "") + f"; results in {service.results.root}", flush=True)

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from framework import replay
-from framework.errors import ConfigError, FrameworkError
+from framework.errors import ConfigError, help_requested, one_line_errors
 from framework.interfaces import FeatureSeq
 from framework.trial import Trial, is_success
 
@@ -440,18 +440,11 @@ def make_view(opts: dict, overrides: dict) -> tuple[Path, dict]:
 
 def main(argv: list[str] | None = None) -> None:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if any(a in ("-h", "--help") for a in argv):
-        print(__doc__)
+    if help_requested(argv, __doc__):
         return
-    try:
+    with one_line_errors():
         opts, overrides = replay.parse_args(argv, KEYS, USAGE)
         out, data = make_view(opts, overrides)
-    except FrameworkError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        sys.exit(2)
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        sys.exit(130)
     tr = data["trial"]
     verdict = "judged failed" if data["judged_failed"] else "judged successful"
     first = f", first alarm at t={data['first_alarm']:.3f} s" if data.get("first_alarm") is not None else ""
