@@ -70,13 +70,9 @@ def check_writable(folder: str | os.PathLike, what: str, remedy: str = "") -> No
         raise StorageError.of(exc, f"write {what} {folder}", remedy) from exc
 
 
-class TrialCache:
-    """Trial files under ``root/trials``. A file that was read and is malformed is
-    reported, deleted and regenerated; one that cannot be opened or read (another
-    user's file without group read permission, an I/O error) is never deleted: a
-    warning names it, the trial is simulated and the file is left as it is. A folder
-    or file system that cannot take a trial (read-only, full) is one StorageError
-    naming the folder, at start-up (``check``) or when a trial is written."""
+class CacheFolder:
+    """A cache under ``root`` (None: no cache) and its counts: entries found (``hits``),
+    made (``misses``) and found unusable and made again (``discarded``, by path)."""
 
     REMEDY = "set cache.dir=<a writable folder> or cache.enabled=false"
 
@@ -86,6 +82,18 @@ class TrialCache:
         self.hits = 0
         self.misses = 0
         self.discarded: list[str] = []
+
+
+class TrialCache(CacheFolder):
+    """Trial files under ``root/trials``. A file that was read and is malformed is
+    reported, deleted and regenerated; one that cannot be opened or read (another
+    user's file without group read permission, an I/O error) is never deleted: a
+    warning names it, the trial is simulated and the file is left as it is. A folder
+    or file system that cannot take a trial (read-only, full) is one StorageError
+    naming the folder, at start-up (``check``) or when a trial is written."""
+
+    def __init__(self, root: str | os.PathLike | None, enabled: bool = True):
+        super().__init__(root, enabled)
         self.unreadable: list[str] = []
 
     def path(self, key: str) -> Path:

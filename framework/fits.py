@@ -33,6 +33,7 @@ from typing import Sequence
 import numpy as np
 
 from framework import models
+from framework.cache import CacheFolder
 from framework.errors import ConfigError, CorruptFileError, StorageError
 
 log = logging.getLogger(__name__)
@@ -100,17 +101,8 @@ def fit_key(detector, seqs: Sequence, labels: Sequence | None = None) -> str | N
     return h.hexdigest()
 
 
-class FitCache:
+class FitCache(CacheFolder):
     """Fitted detectors under ``root/fits`` (see the module docstring)."""
-
-    REMEDY = "set cache.dir=<a writable folder> or cache.enabled=false"
-
-    def __init__(self, root: str | os.PathLike | None, enabled: bool = True):
-        self.root = Path(root) if root is not None else None
-        self.enabled = enabled and root is not None
-        self.hits = 0
-        self.misses = 0
-        self.discarded: list[str] = []
 
     def folder(self, key: str) -> Path:
         return self.root / "fits" / key[:2] / key
