@@ -8,6 +8,7 @@ import os
 import re
 import signal
 import sys
+import threading
 import time
 import traceback
 import warnings
@@ -373,7 +374,20 @@ def _interrupted(exc: KeyboardInterrupt) -> None:
     experiment = sys.modules.get("framework.experiment")  # not imported: no run yet
     ran = experiment is not None and isinstance(exc, experiment.RunInterrupted)
     print(str(exc) if ran else f"interrupted by {signum.name}", file=sys.stderr)
-    sys.exit(128 + int(signum))
+    code = 128 + int(signum)
+    # the run is recorded and the line printed: whatever exit-time clean-up still waits
+    # (a worker pool's manager thread joining a pipe its killed workers no longer read, a
+    # store's handler) is given EXIT_GRACE_S, then the process ends with the same status
+    sys.stderr.flush()
+    sys.stdout.flush()
+    guard = threading.Timer(EXIT_GRACE_S, os._exit, (code,))
+    guard.daemon = True
+    guard.start()
+    sys.exit(code)
+
+
+#: seconds an interrupted command's exit-time clean-up may take before the process ends anyway
+EXIT_GRACE_S = 10.0
 
 
 def _warning_line(message, category, filename, lineno, line=None) -> str:

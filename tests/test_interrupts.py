@@ -358,3 +358,22 @@ def test_an_error_a_signal_caused_ends_the_run_killed_and_the_command_in_one_lin
         assert tracking.signal_of(e.value) == signal.SIGINT
     finally:
         tracking.clear_received()
+
+
+def test_an_exit_time_wait_after_an_interrupt_does_not_keep_the_command_alive(tmp_path):
+    """After its one line, an interrupted command ends within cli.EXIT_GRACE_S with its
+    status even where exit-time clean-up never returns (here an atexit wait)."""
+    code = (
+        "import atexit, threading\n"
+        "from framework import cli\n"
+        "cli.EXIT_GRACE_S = 1.0\n"
+        "atexit.register(threading.Event().wait)\n"
+        "try:\n"
+        "    raise KeyboardInterrupt()\n"
+        "except KeyboardInterrupt as exc:\n"
+        "    cli._interrupted(exc)\n")
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 130, r.stderr
+    assert r.stderr.strip().splitlines() == ["interrupted by SIGINT"]
+    assert time.monotonic() - t0 < 30
