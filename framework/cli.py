@@ -387,7 +387,7 @@ def _interrupted(exc: KeyboardInterrupt) -> None:
 
 
 #: seconds an interrupted command's exit-time clean-up may take before the process ends anyway
-EXIT_GRACE_S = 10.0
+EXIT_GRACE_S = 5.0
 
 
 def _warning_line(message, category, filename, lineno, line=None) -> str:
