@@ -207,22 +207,33 @@ def precompose(argv: list[str]) -> None:
     argv, flagged = _without_config_dir(argv)  # composed here through the search path
     if any(a in ("-m", "--multirun") for a in argv) or any(a.startswith("-") for a in argv):
         return
+    _compose_user_config(argv, flagged)
+
+
+def _compose_user_config(argv: list[str], flagged: list[Path], hydra_config: bool = False):
+    """The config ``argv``'s overrides compose to (Hydra's own ``hydra.``/``hydra/``
+    settings left out), with the user's config folders (``flagged``, ``hydra.searchpath``)
+    on the search path; an error Hydra raises for an override is one line."""
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
-    overrides = [a for a in argv if not a.startswith("hydra.") and not a.startswith("hydra/")]
+    overrides = [a for a in argv if not a.startswith(("hydra.", "hydra/"))]
     entries = _searchpath(argv) + [f"file://{d.resolve()}" for d in flagged]
     if entries:
         overrides.append(f"hydra.searchpath=[{','.join(entries)}]")
     try:
         GlobalHydra.instance().clear()
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
-            compose("config", overrides=overrides)
+            return compose("config", overrides=overrides, return_hydra_config=hydra_config)
     except Exception as exc:  # hydra's errors for user overrides
-        first = " ".join(str(exc).split("\n")[:2]).strip()
-        _fail(first or type(exc).__name__)
+        _fail(_first_lines(exc))
     finally:
         GlobalHydra.instance().clear()
+
+
+def _first_lines(exc: Exception) -> str:
+    """Hydra's error as one line: its first two lines joined (its type where it is empty)."""
+    return " ".join(str(exc).split("\n")[:2]).strip() or type(exc).__name__
 
 
 def _cfg_job(argv: list[str]) -> bool:
@@ -238,8 +249,6 @@ def print_job_config(argv: list[str]) -> None:
     """``--cfg job``: the composed config as Hydra prints it, each key followed by the
     comment (units, meaning) its YAML file gives it (framework.annotate); ``--resolve``
     resolves the interpolations. A bad override is one line."""
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
     from omegaconf import OmegaConf, open_dict
 
     from framework.annotate import annotate, config_notes
@@ -252,22 +261,14 @@ def print_job_config(argv: list[str]) -> None:
         elif a in ("--cfg=job", "--resolve"):
             drop.add(i)
     rest = [a for i, a in enumerate(rest) if i not in drop]
-    overrides = [a for a in rest if not a.startswith(("hydra.", "hydra/"))]
-    entries = _searchpath(rest) + [f"file://{d.resolve()}" for d in flagged]
-    if entries:
-        overrides.append(f"hydra.searchpath=[{','.join(entries)}]")
+    cfg = _compose_user_config(rest, flagged, hydra_config=True)
     try:
-        GlobalHydra.instance().clear()
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
-            cfg = compose("config", overrides=overrides, return_hydra_config=True)
         choices = dict(OmegaConf.to_container(cfg.hydra.runtime.choices))
         with open_dict(cfg):
             del cfg["hydra"]
         text = OmegaConf.to_yaml(cfg, resolve="--resolve" in argv)
-    except Exception as exc:  # hydra's errors for user overrides
-        _fail(" ".join(str(exc).split("\n")[:2]).strip() or type(exc).__name__)
-    finally:
-        GlobalHydra.instance().clear()
+    except Exception as exc:  # an interpolation --resolve cannot resolve
+        _fail(_first_lines(exc))
     dirs = [CONF_DIR, *(d for d in config_dirs(argv) if d.is_dir())]
     print(annotate(text, config_notes(dirs, choices)), end="")
 
