@@ -217,12 +217,9 @@ def _executor(executor, workers: int):
 def _init_worker() -> None:
     """Pool worker initializer. A terminal's Ctrl-C goes to its whole foreground process
     group, the workers included: they ignore it and the parent decides (it terminates them).
-    One BLAS/OpenMP thread a worker: the workers are one process a core already, and a
-    trial's small matrices gain nothing from threads that would oversubscribe the cores."""
+    (Every call a worker runs limits itself to one BLAS thread: ``_simulate``,
+    ``_call_single_threaded``.)"""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from threadpoolctl import threadpool_limits
-
-    threadpool_limits(1)  # applies for the process's life (the libraries loaded so far: numpy's BLAS)
 
 
 def start_pool(workers: int) -> ProcessPoolExecutor:
